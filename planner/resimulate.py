@@ -85,8 +85,9 @@ def resimulate(
     elevation_m_at : callable distance [m] -> elevation [m]; when given, the work against
         gravity over each sub-step is the weight times its elevation change (exact)
     heading_deg_at : callable distance [m] -> heading [deg], or None
-    regen_share : per node, the share of braking force the motor takes (0..1); by
-        default as much as its force limit allows
+    regen_share : the share of braking force the motor takes (0..1), per node (linear
+        between nodes) or per interval (constant over each, as interval controls command
+        it); by default as much as its force limit allows
     start_time_s : clock at the first node [s]
     initial_energy_j : battery energy at the first node [J]
     max_energy_j : the battery's ceiling [J]: a full battery takes no more (the array's
@@ -118,7 +119,13 @@ def resimulate(
     heading = None if heading_deg_at is None else heading_deg_at(s)
     resisting = model.resisting_force(v, grade, s, t, heading)
     regen_limit = car.max_regen_force_n if car.regen_efficiency > 0 else 0.0
-    share = None if regen_share is None else np.interp(s, nodes, np.clip(regen_share, 0.0, 1.0))
+    if regen_share is None:
+        share_left = share_right = None
+    elif np.size(regen_share) == nodes.size - 1:
+        share_left = share_right = np.repeat(np.clip(regen_share, 0.0, 1.0), substeps)
+    else:
+        share = np.interp(s, nodes, np.clip(regen_share, 0.0, 1.0))
+        share_left, share_right = share[:-1], share[1:]
 
     wheel_needed = physics.tractive_force(model.effective_mass, point_acceleration, resisting, 0.0, 0.0)
     if hold_force:
@@ -140,20 +147,21 @@ def resimulate(
 
     left = np.arange(s.size - 1)
 
-    def power_at(index, accel):
-        """Battery power at the points ``index`` of the sub-steps ``left`` under ``accel``."""
+    def power_at(index, accel, share):
+        """Battery power at the points ``index`` of the sub-steps ``left`` under ``accel``,
+        the motor taking ``share`` of the braking (per sub-step)."""
         if hold_force:
             wheel = held[left]
         else:
             wheel = physics.tractive_force(model.effective_mass, accel, resisting[index], 0.0, 0.0)
         braking = np.maximum(-wheel, 0.0)
-        taken = braking if share is None else braking * share[index]
+        taken = braking if share is None else braking * share
         regen = np.minimum(taken, regen_limit)
         drive = np.maximum(wheel, 0.0)
         return wheel, model.battery_power(v[index], drive, regen, s[index], t[index])
 
-    wheel_left, power_left = power_at(left, point_acceleration[left])
-    wheel_right, power_right = power_at(left + 1, point_acceleration[left + 1])
+    wheel_left, power_left = power_at(left, point_acceleration[left], share_left)
+    wheel_right, power_right = power_at(left + 1, point_acceleration[left + 1], share_right)
     increments = 0.5 * (power_left + power_right) * dt
     energy = initial_energy_j - np.concatenate([[0.0], np.cumsum(increments)])
     if max_energy_j is not None:

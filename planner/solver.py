@@ -17,7 +17,7 @@ IPOPT options (and why):
 from __future__ import annotations
 
 import time as _time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -283,6 +283,8 @@ def _guess_from_speed(model, stretch, boundary, speed, scales, method):
 MAX_REFINEMENTS = 6
 #: Refinement stops once the mesh has grown by this factor [-].
 MAX_NODE_GROWTH = 4.0
+#: Reserve above the battery floor, as a multiple of the last re-simulated dip below it [-].
+FLOOR_RESERVE_FACTOR = 1.5
 
 
 def solve_stretch(
@@ -326,8 +328,15 @@ def solve_stretch(
     refinements = MAX_REFINEMENTS if refinements is None else refinements
     first_nodes = stretch.distance_m.size
     previous = previous_run = run = None
-    for round_index in range(refinements + 1):
-        plan, stats = _solve_on_mesh(model, stretch, boundary, scenario, scales, starts, quiet, attempts)
+    # Energy held back above the floor [J]: when the refinement is spent and the
+    # re-simulated battery still dips below the floor between nodes (by more than the
+    # tolerance) while time and energy agree, the last mesh is solved once more with its
+    # nodes kept that far above the floor.
+    reserve_j = 0.0
+    round_index = 0
+    while True:
+        nlp_boundary = replace(boundary, min_energy_j=boundary.min_energy_j + reserve_j)
+        plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, starts, quiet, attempts)
         if plan is None:
             # a refined mesh that fails to solve leaves the last good plan standing
             plan, run = previous, previous_run
@@ -346,9 +355,20 @@ def solve_stretch(
         # accuracy against the continuous optimum, never the plan's consistency), but do
         # not by themselves start a round: a re-solve costs as much as the first solve.
         converged = max(errors) <= 0.5 * RESIMULATION_TOLERANCE
-        if converged or round_index == refinements or stretch.distance_m.size > MAX_NODE_GROWTH * first_nodes:
+        if converged:
             break
-        refined = refine_nodes(plan, run, extra=coarse_power, bookkeeping=method == "trapezoidal")
+        if round_index >= refinements or stretch.distance_m.size > MAX_NODE_GROWTH * first_nodes:
+            dip = _floor_dip(plan, run, boundary)
+            agrees = max(time_error, energy_error) <= RESIMULATION_TOLERANCE
+            if refinements and not reserve_j and dip > RESIMULATION_TOLERANCE and agrees:
+                reserve_j = FLOOR_RESERVE_FACTOR * dip * run.throughput_j
+                starts = [("previous plan", plan.speed_mps)]
+                continue
+            break
+        round_index += 1
+        refined = refine_nodes(
+            plan, run, extra=coarse_power, bookkeeping=method == "trapezoidal", floor_j=boundary.min_energy_j
+        )
         stretch = sample_stretch(route, refined, scenario.race.max_speed_kph)
         starts = [("previous mesh", np.interp(refined, plan.distance_m, plan.speed_mps))]
     if plan is None:
@@ -363,6 +383,7 @@ def solve_stretch(
             "iterations": iterations,
             "transcription": method,
             "mesh_refinements": round_index,
+            "floor_reserve_wh": reserve_j / J_PER_WH,
             "attempts": attempts,
         }
     )
@@ -406,35 +427,58 @@ def power_limited_intervals(plan: Plan, car) -> np.ndarray:
     return np.flatnonzero(at_limit & (change > POWER_LIMITED_SPEED_CHANGE))
 
 
-def refine_nodes(plan: Plan, run, share: float = 0.2, extra=(), bookkeeping: bool = True) -> np.ndarray:
-    """Halve the intervals with the largest re-simulation deviation (and those in ``extra``).
+def refine_nodes(
+    plan: Plan, run, share: float = 0.2, extra=(), bookkeeping: bool = True, floor_j: float | None = None
+) -> np.ndarray:
+    """Halve the intervals that carry each failing deviation (and those in ``extra``).
+
+    Each measure of :func:`_deviation` (and the floor dip of :func:`_floor_dip` when
+    ``floor_j`` is given) that exceeds half the tolerance picks its own intervals: those
+    whose signed contribution adds to it, largest first, up to ``share`` of the intervals
+    (for the profile's bookkeeping, the largest of either sign).
+    Intervals whose error has the opposite sign reduce the measure; splitting them first
+    (ranking by absolute gap) can stall the refinement on a plan whose error is spread
+    thinly over many intervals of one sign, such as long coasts on gentle hills.
 
     Parameters
     ----------
     plan : the plan on the current mesh
     run : its re-simulation
-    share : fraction of intervals to split (those of largest deviation) [-]
+    share : fraction of intervals each failing measure may split [-]
     extra : indices of further intervals to split
+    bookkeeping : refine on the profile's node-to-node bookkeeping too
+    floor_j : the battery floor [J]; a re-simulation dipping below it refines the
+        intervals before the dip that drew more than planned
 
     Returns
     -------
     the refined node distances [m]
     """
-    planned = np.diff(plan.energy_j)
-    driven = np.diff(run.energy_j[run.node_index])
-    energy_gap = np.abs(driven - planned) / max(run.throughput_j, 1e-9)
-    planned_t = np.diff(plan.time_s)
-    driven_t = np.diff(run.time_s[run.node_index])
-    time_gap = np.abs(driven_t - planned_t) / max(plan.total_time_s, 1e-9)
-    gap = energy_gap + time_gap
+    throughput = max(run.throughput_j, 1e-9)
+    energy_gap = (np.diff(run.energy_j[run.node_index]) - np.diff(plan.energy_j)) / throughput
+    time_gap = (np.diff(run.time_s[run.node_index]) - np.diff(plan.time_s)) / max(plan.total_time_s, 1e-9)
+    # (measure, per-interval contribution to it)
+    contributions = [(abs(np.sum(gap)), gap * np.sign(np.sum(gap))) for gap in (time_gap, energy_gap)]
     if bookkeeping:
-        gap = gap + np.abs(_bookkeeping_gap(plan)) / max(run.throughput_j, 1e-9)
-    count = max(1, int(share * gap.size))
-    worst = np.argsort(gap)[-count:]
-    worst = worst[gap[worst] > 0.0]
-    if max(_deviation(plan, run)[: 3 if bookkeeping else 2]) <= 0.5 * RESIMULATION_TOLERANCE:
-        worst = worst[:0]
-    worst = np.union1d(worst, np.asarray(extra, dtype=int))
+        # the profile's bookkeeping errors sit at force changes, of either sign: each is
+        # the profile's own error there, so the largest are split whatever their sign
+        book_gap = _bookkeeping_gap(plan) / throughput
+        contributions.append((abs(np.sum(book_gap)), np.abs(book_gap)))
+    if floor_j is not None and float(np.min(run.energy_j)) < floor_j:
+        # the intervals up to the lowest re-simulated point that drew more than planned
+        lowest = int(np.argmin(run.energy_j))
+        last = min(int(np.searchsorted(run.node_index, lowest, side="right")), energy_gap.size)
+        dip = np.zeros_like(energy_gap)
+        dip[:last] = -energy_gap[:last]
+        contributions.append(((floor_j - float(np.min(run.energy_j))) / throughput, dip))
+    count = max(1, int(share * energy_gap.size))
+    worst = []
+    for measure, contribution in contributions:
+        if measure <= 0.5 * RESIMULATION_TOLERANCE:
+            continue
+        order = np.argsort(contribution)[::-1][:count]
+        worst.extend(order[contribution[order] > 0.0])
+    worst = np.union1d(np.asarray(worst, dtype=int), np.asarray(extra, dtype=int))
     if plan.summary_extra.get("interleaved_midpoints"):
         # Hermite-Simpson plans list the interval midpoints too: split the mesh interval
         # that holds each flagged half-interval, at its midpoint (a plan point already).
@@ -593,7 +637,17 @@ def build_plan(model: VehicleModel, stretch, values: dict, capacity_j: float, sc
         offered = -np.diff(s) * model.traction_energy_rate(per_interval["drive"], per_interval["regen"]) - dt * 0.5 * (
             bus[1:] + bus[:-1]
         )
-        spill = np.maximum(offered - np.diff(values["energy"]), 0.0)
+        # The battery is accumulated again by the NLP's own interval rule, spilling only
+        # what would overfill it.  IPOPT's solution also leaves interior-point slack in
+        # the inequality rows away from the ceiling (about mu / price per interval, some
+        # 1e-5 of the throughput per interval at tol 1e-8): energy the car would not
+        # actually lose, which would otherwise grow with the number of intervals.
+        energy = np.empty_like(values["energy"])
+        energy[0] = values["energy"][0]
+        for k, step in enumerate(offered):
+            energy[k + 1] = min(energy[k] + step, max(capacity_j, energy[k]))
+        spill = np.maximum(energy[:-1] + offered - energy[1:], 0.0)
+        values["energy"] = energy
         curtailed = spill / np.maximum(dt, 1e-9)
         node_curtailed = np.r_[curtailed[0], 0.5 * (curtailed[1:] + curtailed[:-1]), curtailed[-1]]
         node_curtailed = np.minimum(node_curtailed, np.maximum(solar, 0.0))
@@ -617,7 +671,7 @@ def build_plan(model: VehicleModel, stretch, values: dict, capacity_j: float, sc
         grade_force_n=np.asarray(along, dtype=float) * np.ones_like(s),
         capacity_j=scenario.battery.capacity_j,
         heading_deg=None if stretch.heading_deg is None else np.asarray(stretch.heading_deg, dtype=float),
-        node_wheel_force_n=node_wheel,
+        node_wheel_force_n=node_wheel if interval_controls else None,
     )
 
 
@@ -640,6 +694,9 @@ def resimulate_plan(model: VehicleModel, plan: Plan, route=None, substeps: int =
     """
     braking = plan.regen_force_n + plan.brake_force_n
     share = np.where(braking > 1e-6, plan.regen_force_n / np.maximum(braking, 1e-12), 1.0)
+    if plan.node_wheel_force_n is not None:
+        # interval controls: each node lists the forces of the interval it starts
+        share = share[:-1]
     if route is not None:
         grade_at = lambda s: physics.grade_angle(route.grade_at(s))
         elevation_at = route.elevation_at

@@ -293,12 +293,12 @@ def test_crawling_over_hills_on_a_small_battery_gives_a_plan():
     assert_consistent(plan, scenario, route)
 
 
-@pytest.mark.xfail(strict=True, raises=SolverFailure, reason=(
-    "an ordinary energy-limited race on gentle hills: the battery rides its floor for the last "
-    "~10 km; after every refinement round (66 -> 305 nodes) the re-simulation still differs by "
-    "~0.14 % in energy and dips ~0.6 Wh below the floor between nodes (allowed: 0.1 % of the "
-    "~380 Wh throughput)"))
 def test_an_energy_limited_race_on_gentle_hills_gives_a_plan():
+    """An ordinary energy-limited race on gentle hills, the battery riding its floor for the
+    last ~10 km.  It once failed after every refinement round (66 -> 305 nodes): the
+    refinement split intervals by absolute deviation, and the long coasts whose small
+    errors all had one sign were never split; the re-simulation's regeneration share was
+    also interpolated between intervals."""
     s = np.linspace(0.0, 40_000.0, 801)
     route = Route.from_arrays(s, 200.0 + 10.0 * np.sin(2.0 * np.pi * s / 4000.0))  # grades up to 1.6 %
     scenario = make_scenario(battery={"capacity_wh": 300.0}, solar={"power_w": 100.0},

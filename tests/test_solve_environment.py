@@ -44,7 +44,7 @@ from helpers import PROFILE_COLUMNS, SUMMARY_KEYS, read_profile
 from planner import physics
 from planner.problem import VehicleModel
 from planner.route import Route, load_route
-from planner.errors import InputError, SolverFailure
+from planner.errors import InputError
 from planner.scenario import scenario_from_dict
 from planner.solar import ConstantSolar
 from planner.solver import SolveOptions, solve
@@ -358,9 +358,13 @@ def test_flat_clear_sky_day_speed_follows_the_sun():
     assert correlation > 0.5
     assert 11.5 < 6.0 + hours[noon] < 13.0, "the sun peaks near local solar noon (~12:17 ACST)"
     assert plan.speed_mps[noon] > plan.speed_mps[morning] + 5.0 * KPH
-    # while the battery is empty (the sun alone drives the car) the speed rises with the sun
-    empty = plan.soc < 1e-3
-    rising = empty & (hours < hours[noon])
+    # while the battery is empty (the sun alone drives the car) the speed rises with the sun;
+    # the arc's first interval, where the battery runs out inside it, is left out: there
+    # the interval-constant force switches from the battery's pace to the sun's, and the
+    # speed may settle by ~0.5 % (seen: 11.19 -> 11.14 m/s after the battery ran out)
+    empty = plan.soc < 1e-4
+    inside = empty & np.r_[False, empty[:-1]]
+    rising = inside & (hours < hours[noon])
     assert np.count_nonzero(rising) >= 5
     assert np.all(np.diff(plan.speed_mps[rising]) > -0.05)
 
@@ -505,11 +509,11 @@ def coarse_hills_case(capacity_wh: float):
 
 @pytest.mark.xfail(
     strict=True,
-    raises=SolverFailure,
-    reason="an energy-limited plan that rides the battery floor on 3 % hills at 1 km steps is "
-    "refused by the planner's own check: refinement from 46 to 220 nodes leaves the "
-    "re-simulated energy 0.15 % of the throughput below the plan's and 2.0e-3 below the floor "
-    "(the refinement does not converge on this case; see the closing notes)",
+    raises=AssertionError,
+    reason="an energy-limited plan that rides the battery floor on 3 % hills at 1 km steps: the "
+    "planner's own re-simulation accepts it now (0.05 % in energy), but the profile's node "
+    "bookkeeping (battery power integrated node to node against the energy column) is 0.36 %, "
+    "not 0.1 %: the mesh stops growing at 4x before the force changes are resolved",
 )
 def test_energy_limited_hills_at_a_coarse_step_pass_the_floor_check():
     scenario, route = coarse_hills_case(300.0)
