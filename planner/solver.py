@@ -281,8 +281,10 @@ def _guess_from_speed(model, stretch, boundary, speed, scales, method):
 
 #: Rounds of mesh refinement after the first solve [-].
 MAX_REFINEMENTS = 6
-#: Refinement stops once the mesh has grown by this factor [-].
+#: Refinement stops once the mesh has grown by this factor [-] ...
 MAX_NODE_GROWTH = 4.0
+#: ... and has this many nodes [-] (small problems may grow further: their solves are cheap).
+MIN_NODE_CAP = 800
 #: Reserve above the battery floor, as a multiple of the last re-simulated dip below it [-].
 FLOOR_RESERVE_FACTOR = 1.5
 
@@ -357,7 +359,7 @@ def solve_stretch(
         converged = max(errors) <= 0.5 * RESIMULATION_TOLERANCE
         if converged:
             break
-        if round_index >= refinements or stretch.distance_m.size > MAX_NODE_GROWTH * first_nodes:
+        if round_index >= refinements or stretch.distance_m.size > max(MAX_NODE_GROWTH * first_nodes, MIN_NODE_CAP):
             dip = _floor_dip(plan, run, boundary)
             agrees = max(time_error, energy_error) <= RESIMULATION_TOLERANCE
             if refinements and not reserve_j and dip > RESIMULATION_TOLERANCE and agrees:
@@ -642,9 +644,11 @@ def build_plan(model: VehicleModel, stretch, values: dict, capacity_j: float, sc
         # the inequality rows away from the ceiling (about mu / price per interval, some
         # 1e-5 of the throughput per interval at tol 1e-8): energy the car would not
         # actually lose, which would otherwise grow with the number of intervals.
+        # Each step is the NLP's own with its spill given back (so the result never falls
+        # below the NLP's battery, which keeps to the floor).
         energy = np.empty_like(values["energy"])
         energy[0] = values["energy"][0]
-        for k, step in enumerate(offered):
+        for k, step in enumerate(np.maximum(offered, np.diff(values["energy"]))):
             energy[k + 1] = min(energy[k] + step, max(capacity_j, energy[k]))
         spill = np.maximum(energy[:-1] + offered - energy[1:], 0.0)
         values["energy"] = energy

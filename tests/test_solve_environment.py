@@ -507,15 +507,11 @@ def coarse_hills_case(capacity_wh: float):
     return scenario, route
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="an energy-limited plan that rides the battery floor on 3 % hills at 1 km steps: the "
-    "planner's own re-simulation accepts it now (0.05 % in energy), but the profile's node "
-    "bookkeeping (battery power integrated node to node against the energy column) is 0.36 %, "
-    "not 0.1 %: the mesh stops growing at 4x before the force changes are resolved",
-)
 def test_energy_limited_hills_at_a_coarse_step_pass_the_floor_check():
+    """An energy-limited plan riding the battery floor on 3 % hills at 1 km steps.  It was
+    refused by the planner's own check while the refinement split by absolute gap, then
+    passed that check with the profile's node bookkeeping at 0.36 % while the mesh could
+    grow only 4x (46 nodes); small problems may now grow to 800 nodes."""
     scenario, route = coarse_hills_case(300.0)
     plan = solve(scenario, route, SolveOptions(quiet=True, step_m=1000.0))
     check_plan(plan)
