@@ -111,21 +111,38 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
         from .multiday import solve_multiday
 
         return solve_multiday(scenario, route, options, solar_model=solar_model)
-    horizon_s = route.length_m / 5.0 + 3600.0
-    if solar_model is None or wind_model is None:
-        default_solar, default_wind = models_for(scenario, route, horizon_s)
-        solar_model = solar_model or default_solar
-        wind_model = wind_model or default_wind
-    model = VehicleModel(scenario, solar_model, wind_model)
     step = options.step_m or scenario.route.step_m
     boundary = boundary_from_scenario(scenario)
-    stretch = sample_stretch(route, stretch_mesh(route, step, boundary.initial_speed_mps), scenario.race.max_speed_kph)
-    check_climbable(model, stretch)
     use_dp = scenario.solver.global_guess if options.global_guess is None else options.global_guess
-    return solve_stretch(
-        model, stretch, boundary, scenario, route, quiet=options.quiet, use_dp=use_dp,
-        refinements=MAX_REFINEMENTS if options.refine else 0,
-    )
+    # The sun's tables cover the race at HORIZON_SPEED_MPS first; a slower plan (or a
+    # failure) with them is solved again with tables long enough for SLOWEST_SPEED_MPS.
+    horizons = [route.length_m / speed + 3600.0 for speed in (HORIZON_SPEED_MPS, SLOWEST_SPEED_MPS)]
+    if solar_model is not None:
+        horizons = horizons[-1:]
+    for horizon_s in horizons:
+        last = horizon_s == horizons[-1]
+        own_solar, own_wind = models_for(scenario, route, horizon_s) if not (solar_model and wind_model) else (None, None)
+        model = VehicleModel(scenario, solar_model or own_solar, wind_model or own_wind)
+        stretch = sample_stretch(route, stretch_mesh(route, step, boundary.initial_speed_mps), scenario.race.max_speed_kph)
+        check_climbable(model, stretch)
+        try:
+            plan = solve_stretch(
+                model, stretch, boundary, scenario, route, quiet=options.quiet, use_dp=use_dp,
+                refinements=MAX_REFINEMENTS if options.refine else 0,
+            )
+        except (InfeasibleError, SolverFailure):
+            if last:
+                raise
+            continue
+        if last or plan.time_s[-1] <= horizon_s - 3600.0:
+            break
+    return plan
+
+
+#: Speed whose arrival time the sun's tables cover first [m s^-1] (36 km/h).
+HORIZON_SPEED_MPS = 10.0
+#: Speed whose arrival time the sun's tables cover at the most [m s^-1] (18 km/h).
+SLOWEST_SPEED_MPS = 5.0
 
 
 def stretch_mesh(route, step_m: float, initial_speed_mps, start_m: float = 0.0, end_m: float | None = None):

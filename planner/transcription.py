@@ -22,6 +22,7 @@ Scaling: every decision variable is ``scale * raw`` with the raw variable O(1)
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import casadi as ca
@@ -41,8 +42,10 @@ SPILL_PRICE = 1e-4
 #: spill solar energy [-].
 SPILL_ZONE = 0.25
 #: How the interval functions are mapped over the mesh: CasADi "serial" or "thread".
-MAP_PARALLELIZATION = "serial"
-MAP_THREADS = 1
+#: Two threads cut the WSC survey's Hessian evaluations from 2.76 s to 2.31 s (28-30
+#: IPOPT iterations, 3,035 nodes) and its solve from 10.1 s to 9.4 s.
+MAP_PARALLELIZATION = "thread"
+MAP_THREADS = max(1, min(2, os.cpu_count() or 1))
 
 
 @dataclass
@@ -300,7 +303,20 @@ def transcribe(
         near_full = np.maximum(guess_energy[1:], guess_energy[:-1]) > boundary.max_energy_j - SPILL_ZONE * capacity_span
         program.constrain(ca.vec(defects[:battery_row, :]), 1.0)
         program.constrain(ca.vec(defects[battery_row, :]), 1.0, np.where(near_full, -np.inf, 0.0), 0.0)
-        spilled = -ca.vec(defects[battery_row, :]) * ca.DM(np.diff(s)) * (scales.force_n / car.drive_efficiency)
+        # The energy spilled on those intervals, the battery row's own terms written on
+        # the vectors (zero elsewhere, where the row is an equality), so that the
+        # objective's gradient does not run the whole mapped graph.
+        zone = np.flatnonzero(near_full)
+        if zone.size:
+            take = lambda x: x[[int(i) for i in zone]]
+            ds_zone = ca.DM(np.diff(s)[zone])
+            spilled = -(
+                take(energy[1:] - energy[:-1])
+                + ds_zone * take(model.traction_energy_rate(drive, regen))
+                + take(time[1:] - time[:-1]) * 0.5 * take(ca.vec(bus[:, 1:] + bus[:, :-1]))
+            )
+        else:
+            spilled = ca.DM.zeros(1, 1)
     else:
         program.constrain(ca.vec(defects), 1.0)
         spilled = ca.DM.zeros(1, 1)
