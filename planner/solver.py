@@ -117,8 +117,8 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
     # The sun's tables cover the race at HORIZON_SPEED_MPS first; a slower plan (or a
     # failure) with them is solved again with tables long enough for SLOWEST_SPEED_MPS.
     horizons = [route.length_m / speed + 3600.0 for speed in (HORIZON_SPEED_MPS, SLOWEST_SPEED_MPS)]
-    if solar_model is not None:
-        horizons = horizons[-1:]
+    if solar_model is not None or scenario.solar.model != "clear-sky":
+        horizons = horizons[-1:]  # only the clear-sky tables depend on the horizon
     for horizon_s in horizons:
         last = horizon_s == horizons[-1]
         own_solar, own_wind = models_for(scenario, route, horizon_s) if not (solar_model and wind_model) else (None, None)

@@ -369,6 +369,35 @@ def test_flat_clear_sky_day_speed_follows_the_sun():
     assert np.all(np.diff(plan.speed_mps[rising]) > -0.05)
 
 
+def test_a_clear_sky_race_slower_than_the_first_sun_tables_is_solved_again_with_longer_ones():
+    """The clear-sky tables first cover the race at 36 km/h; a tiny array makes this car
+    crawl at about 9 km/h, slower than that, so the planner solves again with tables long enough for 18 km/h.  The
+    plan must be the one solved directly with the long tables (the sun does not vanish
+    after the first tables end)."""
+    from planner.solar import ClearSkySolar
+    from planner.solver import SLOWEST_SPEED_MPS
+
+    route = parallel_route(0.5, ALICE_LATITUDE_DEG, ALICE_LONGITUDE_DEG, 51)  # about 51 km
+    scenario = scenario_from_dict({
+        "route": {"builtin": "flat_track", "step_m": 2000.0},  # replaced by the route above
+        "car": dict(CHALLENGER_CAR),
+        "battery": {"capacity_wh": 30.0, "initial_soc": 1.0, "final_soc": 0.0},
+        "solar": {"model": "clear-sky", "array_area_m2": 0.2, "array_efficiency": 0.2},
+        "race": {"start": "2023-10-22T09:00:00+09:30", "initial_speed_kph": 0.0, "final_speed_kph": "free"},
+    })
+    plan = solve(scenario, route, SolveOptions(quiet=True))
+    check_plan(plan)
+    first_tables_s = route.length_m / 10.0
+    assert plan.time_s[-1] > first_tables_s, "the race is slower than 36 km/h"
+    long_sun = ClearSkySolar(route, scenario.race.start, route.length_m / SLOWEST_SPEED_MPS + 3600.0, 0.2, 0.2)
+    direct = solve(scenario, route, SolveOptions(quiet=True), solar_model=long_sun)
+    assert plan.time_s[-1] == pytest.approx(direct.time_s[-1], rel=1e-6)
+    assert plan.solar_power_w[-1] > 0.5 * np.max(plan.solar_power_w)
+    # and the first tables alone (with their 2 h margin) would have left the car without sun
+    short_sun = ClearSkySolar(route, scenario.race.start, first_tables_s + 3600.0, 0.2, 0.2)
+    assert short_sun.valid_time_s[1] < plan.time_s[-1]
+
+
 # --------------------------------------------------------------------------------------
 # 3. Wind: head, tail and cross, with and without a yaw table
 # --------------------------------------------------------------------------------------
