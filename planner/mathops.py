@@ -35,6 +35,7 @@ sin = _unary(np.sin, ca.sin)
 cos = _unary(np.cos, ca.cos)
 tan = _unary(np.tan, ca.tan)
 arctan = _unary(np.arctan, ca.atan)
+arcsin = _unary(np.arcsin, ca.asin)
 sqrt = _unary(np.sqrt, ca.sqrt)
 exp = _unary(np.exp, ca.exp)
 

@@ -306,9 +306,9 @@ class RouteSplines:
         if isinstance(distance, (ca.MX, ca.SX)):
             elevation = self._apply(self._elevation, distance)
             rise, run = elevation[:, 1:] - elevation[:, :-1], distance[:, 1:] - distance[:, :-1]
-            return ca.atan(rise / run)
+            return physics.climb_angle(rise / run)
         nodes = np.asarray(distance, dtype=float)
-        return physics.grade_angle(self.route.mean_grade_between(nodes[:-1], nodes[1:]))
+        return physics.climb_angle(self.route.mean_grade_between(nodes[:-1], nodes[1:]))
 
     def heading_deg(self, distance):
         """Heading [deg] at node distances [m], or None without heading."""
@@ -535,7 +535,7 @@ class _CruiseTrack:
         grid = np.unique(np.concatenate([np.asarray(p, dtype=float) for p in points]))
         middle = 0.5 * (grid[1:] + grid[:-1])
         speed = np.minimum(cruise_mps, _speed_limits(ctx, middle))
-        grade = physics.grade_angle(route.mean_grade_between(grid[:-1], grid[1:]))
+        grade = physics.climb_angle(route.mean_grade_between(grid[:-1], grid[1:]))
         force = model.resisting_force(speed, grade, middle)
         car = model.car
         drive = np.maximum(force, 0.0)

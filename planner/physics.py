@@ -389,6 +389,17 @@ def grade_angle(rise_over_run):
     return m.arctan(rise_over_run)
 
 
+def climb_angle(rise_per_distance):
+    """Road angle alpha whose sine is the rise per distance driven [-] -> [rad].
+
+    Over an interval of road the car drives ``ds`` while climbing ``dz``: with
+    ``sin(alpha) = dz / ds`` the work against gravity, ``W sin(alpha) ds``, is exactly
+    ``W dz`` (sec. 2.14).  :func:`grade_angle` (``tan(alpha) = dz / ds``) under-counts it
+    by the factor ``cos(alpha)``: 0.27 % at a 7.3 % climb.
+    """
+    return m.arcsin(rise_per_distance)
+
+
 def weight_along_road(weight, grade_angle_value):
     """W_x = W sin(alpha): the weight component opposing motion uphill (sec. 2.14).
 

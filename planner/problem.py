@@ -260,7 +260,7 @@ def sample_stretch(route, nodes_m: np.ndarray, max_speed_kph: float) -> Stretch:
         speed_limit_mps=node_speed_limits(route, nodes_m, max_speed_kph),
         heading_deg=heading,
         elevation_m=route.elevation_at(nodes_m),
-        mean_grade_rad=physics.grade_angle(route.mean_grade_between(nodes_m[:-1], nodes_m[1:])),
+        mean_grade_rad=physics.climb_angle(route.mean_grade_between(nodes_m[:-1], nodes_m[1:])),
         midpoint_grade_rad=physics.grade_angle(route.grade_at(midpoints)),
         midpoint_heading_deg=route.heading_at(midpoints) if route.has_coordinates else None,
     )

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from . import physics
 from .problem import CREEP_SPEED, OVERLAP_PENALTY, Boundary, Stretch, VehicleModel
 
 TRANSCRIPTIONS = ("trapezoidal", "hermite-simpson")
@@ -517,7 +518,7 @@ def _interval_grade(stretch: Stretch) -> np.ndarray:
     """Each interval's mean road angle [rad] (from the elevation change where known)."""
     if stretch.mean_grade_rad is not None:
         return np.asarray(stretch.mean_grade_rad, dtype=float)
-    return np.arctan(np.diff(stretch.elevation_m) / np.diff(stretch.distance_m))
+    return physics.climb_angle(np.diff(stretch.elevation_m) / np.diff(stretch.distance_m))
 
 
 def _midpoint_grade(stretch: Stretch) -> np.ndarray:

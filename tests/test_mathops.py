@@ -42,6 +42,7 @@ RANGES = {
     "yaw_angle": (-0.6, 0.6),
     "grade_angle_value": (-0.15, 0.15),
     "rise_over_run": (-0.15, 0.15),
+    "rise_per_distance": (-0.15, 0.15),
     # the car
     "mass": (150.0, 450.0),
     "effective_mass": (150.0, 480.0),
@@ -149,6 +150,7 @@ CASES = [
     Case(physics.battery_power),
     Case(physics.traction_energy_per_metre),
     Case(physics.grade_angle),
+    Case(physics.climb_angle),
     Case(physics.headwind_component),
     Case(physics.air_viscosity),
     Case(physics.reynolds_number),

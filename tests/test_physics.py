@@ -387,6 +387,18 @@ def test_example_2_3_weight_components_from_the_grade():
     assert physics.weight_normal_to_road(EX23_WEIGHT, alpha) == pytest.approx(3540.7, abs=0.05)
 
 
+def test_climb_angle_makes_the_work_against_gravity_exact():
+    """Over 23 m of road climbing 1.68 m (7.3 %), W sin(alpha) ds is W dz with the climb
+    angle; the grade angle (tan alpha = dz/ds) gives 0.27 % less, the error once found in
+    the transcription's gravity on steep random roads."""
+    weight, ds, dz = 2943.0, 23.0, 1.679
+    exact = weight * dz
+    assert physics.weight_along_road(weight, physics.climb_angle(dz / ds)) * ds == pytest.approx(exact, rel=1e-12)
+    short = physics.weight_along_road(weight, physics.grade_angle(dz / ds)) * ds
+    assert 1.0 - short / exact == pytest.approx(1.0 - 1.0 / math.sqrt(1.0 + (dz / ds) ** 2), rel=1e-9)
+    assert 1.0 - short / exact == pytest.approx(0.00266, abs=1e-5)
+
+
 def test_grade_forces_in_dimensionless_form():
     """Sec. 2.22: a 10 % grade adds sin(5.71 deg) = 0.099 to T*, a 3 % grade 0.03.
 

@@ -10,10 +10,9 @@
 2. The command line on bad scenarios (exit 2, one line on standard error naming the key or
    the file and line, no traceback), on an infeasible race (exit 1, no ``profile.csv``) and
    on a failing run into a folder holding an earlier plan (left byte for byte as it was).
-3. Reproducers of the failure classes found by the benchmark, ``xfail(strict=True)``: each
-   one states what a race strategist expects and why the planner does not deliver it yet;
-   and regression tests of the classes already fixed (a lap from a standing start, a
-   Hermite-Simpson finish at rest).
+3. Regression tests of the failure classes the benchmark found and that are fixed (a lap
+   from a standing start, a Hermite-Simpson finish at rest, energy-limited gentle hills,
+   crawling up 7 % climbs); each states what a race strategist expects and what was wrong.
 """
 
 from __future__ import annotations
@@ -280,11 +279,11 @@ def test_a_full_battery_in_strong_sun_still_gives_a_plan():
     assert_consistent(plan, scenario, route)
 
 
-@pytest.mark.xfail(strict=True, raises=SolverFailure, reason=(
-    "crawling over hills on a small battery: the plan slows to 3-9 km/h on 7 % climbs with the "
-    "battery at its floor; after every refinement round (46 -> 131 nodes) the re-simulation still "
-    "differs by ~0.2 % in time and ~0.4 % in energy and dips below the floor between nodes"))
 def test_crawling_over_hills_on_a_small_battery_gives_a_plan():
+    """Crawling at 3-9 km/h up 7 % climbs with the battery at its floor.  It failed after
+    every refinement round (46 -> 131 nodes, ~0.4 % in energy): the transcription's
+    gravity was W sin(atan(dz/ds)), short of W dz by cos(alpha) (0.25 % at 7 %), which no
+    refinement removes."""
     s = np.linspace(0.0, 7000.0, 141)
     route = Route.from_arrays(s, 100.0 + 40.0 * np.sin(2.0 * np.pi * s / 3500.0))  # grades up to 7.2 %
     scenario = make_scenario(battery={"capacity_wh": 40.0}, solar={"power_w": 200.0},
