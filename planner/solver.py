@@ -126,7 +126,7 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
         stretch = sample_stretch(route, stretch_mesh(route, step, boundary.initial_speed_mps), scenario.race.max_speed_kph)
         check_climbable(model, stretch)
         try:
-            plan = solve_stretch(
+            plan = solve_stretch_with_fallback(
                 model, stretch, boundary, scenario, route, quiet=options.quiet, use_dp=use_dp,
                 refinements=MAX_REFINEMENTS if options.refine else 0,
             )
@@ -408,6 +408,30 @@ def solve_stretch(
     )
     verify_plan(model, plan, boundary, scenario, route, accuracy=refinements > 0, run=run)
     return plan
+
+
+def solve_stretch_with_fallback(model: VehicleModel, stretch, boundary, scenario: Scenario, route, **options) -> Plan:
+    """:func:`solve_stretch`; where a Hermite-Simpson solve fails (IPOPT or the check), the
+    trapezoidal rule is tried on the same mesh, and the plan says so.
+
+    Hermite-Simpson's midpoint speeds and controls give it more freedom between nodes
+    than the re-simulation's force held over each half-interval can follow near hard
+    stops and on tiny batteries; the trapezoidal rule's interval-constant forces are what
+    the re-simulation drives.  A plan from the fallback carries
+    ``transcription_fallback`` (why) in its summary.
+    """
+    try:
+        return solve_stretch(model, stretch, boundary, scenario, route, **options)
+    except SolverFailure as failure:
+        if scenario.solver.transcription != "hermite-simpson" or not options.get("refinements", 1):
+            raise
+        trapezoidal = replace(scenario, solver=replace(scenario.solver, transcription="trapezoidal"))
+        try:
+            plan = solve_stretch(model, stretch, boundary, trapezoidal, route, **options)
+        except SolverFailure as second:
+            raise SolverFailure(f"Hermite-Simpson: {failure} The trapezoidal rule, tried next: {second}") from second
+        plan.summary_extra["transcription_fallback"] = f"Hermite-Simpson failed ({failure}); solved by the trapezoidal rule"
+        return plan
 
 
 def _floor_dip(plan: Plan, run, boundary) -> float:

@@ -334,3 +334,18 @@ def test_hermite_simpson_stop_at_the_finish_gives_a_plan():
     plan = solve(scenario, route, SolveOptions(quiet=True))
     assert_consistent(plan, scenario, route)
     assert plan.speed_mps[-1] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_failed_hermite_simpson_solve_falls_back_to_the_trapezoidal_rule():
+    # Benchmark case 15 of seed 1: 96 km, 141 Wh (a tenth of the need) under 1103 W, from
+    # rest, Hermite-Simpson at 1.9 km steps.  IPOPT finds the Hermite-Simpson NLP
+    # infeasible from both starts although a cruise finishes; the trapezoidal rule on the
+    # same mesh gives a plan, and the plan says which rule made it and why.
+    case = generator.random_case(generator.case_rng(1, 15), 5.0, 100.0, label="seed 1 case 15")
+    scenario, route = case.scenario(), case.route()
+    assert scenario.solver.transcription == "hermite-simpson"
+    plan = solve(scenario, route, SolveOptions(quiet=True))
+    assert_consistent(plan, scenario, route)
+    summary = plan.summary()
+    assert summary["transcription"] == "trapezoidal"
+    assert "Hermite-Simpson failed" in summary["transcription_fallback"]
