@@ -353,6 +353,9 @@ def solve_stretch(
     # nodes kept that far above the floor.
     reserve_j = 0.0
     round_index = 0
+    # The latest plan within the check's tolerance: on rough roads a finer mesh may find
+    # another local optimum whose errors are larger (their sign alternates between rounds).
+    accepted = None
     while True:
         nlp_boundary = replace(boundary, min_energy_j=boundary.min_energy_j + reserve_j)
         plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, starts, quiet, attempts)
@@ -367,6 +370,8 @@ def solve_stretch(
         # The node-to-node bookkeeping of the profile is refined on for the trapezoidal
         # rule, whose interval-constant forces it sees only at the nodes.
         errors = (time_error, energy_error, _floor_dip(plan, run, boundary))
+        if max(errors) <= RESIMULATION_TOLERANCE:
+            accepted = (plan, run, round_index)
         if method == "trapezoidal":
             errors += (bookkeeping,)
         coarse_power = power_limited_intervals(plan, model.car)
@@ -390,6 +395,10 @@ def solve_stretch(
         )
         stretch = sample_stretch(route, refined, scenario.race.max_speed_kph)
         starts = [("previous mesh", np.interp(refined, plan.distance_m, plan.speed_mps))]
+    if plan is not None and accepted is not None and accepted[0] is not plan:
+        final_errors = _deviation(plan, run)[:2] + (_floor_dip(plan, run, boundary),)
+        if max(final_errors) > RESIMULATION_TOLERANCE:
+            plan, run, round_index = accepted
     if plan is None:
         if tentative is not None:
             raise tentative
