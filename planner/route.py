@@ -489,7 +489,7 @@ def _description(path: Path) -> str:
     if path.suffix.lower() == ".gpx":
         match = re.search(r"<desc>(.*?)</desc>", text, re.S) or re.search(r"<name>(.*?)</name>", text, re.S)
         return match.group(1).strip() if match else ""
-    first = text.splitlines()[0] if text else ""
+    first = _text_lines(text)[0] if text else ""
     return first[2:].strip() if first.startswith("# ") else ""
 
 
@@ -552,6 +552,7 @@ def _profile_from_arrays(distance, elevation, limits, latitude, longitude, label
     if n < 2:
         raise InputError(f"{label}: a route needs at least 2 points, got {n}.")
     _require_finite(elevation, "elevation_m", label)
+    _require_elevation_range(elevation, label)
     lat, lon = arrays["latitude_deg"], arrays["longitude_deg"]
     if (lat is None) != (lon is None):
         raise InputError(f"{label}: give both latitude_deg and longitude_deg, or neither.")
@@ -597,6 +598,13 @@ def _read_text(path: Path, label: str) -> str:
     return text
 
 
+def _text_lines(text: str) -> list[str]:
+    r"""The lines of a text file, ended by \n, \r\n or \r only (``str.splitlines`` also
+    ends a line at a form feed, U+2028 and other separators, which may sit inside a row)."""
+    lines = re.split(r"\r\n|\r|\n", text)
+    return lines[:-1] if lines and lines[-1] == "" else lines
+
+
 def _looks_like_gpx(path: Path, text: str) -> bool:
     if path.suffix.lower() == ".gpx":
         return True
@@ -605,7 +613,7 @@ def _looks_like_gpx(path: Path, text: str) -> bool:
 
 
 def _read_csv(text: str, label: str) -> _RawProfile:
-    lines = [(number, line) for number, line in enumerate(text.splitlines(), start=1)]
+    lines = [(number, line) for number, line in enumerate(_text_lines(text), start=1)]
     data = [(number, line) for number, line in lines if line.strip() and not line.lstrip().startswith("#")]
     file_smoothing = _smoothing_directive(lines, label)
     if not data:
@@ -649,6 +657,7 @@ def _read_csv(text: str, label: str) -> _RawProfile:
         return [row[columns[column]].strip() for row in body]
 
     elevation = _parse_column(cells("elevation_m"), "elevation_m", label, where)
+    _require_elevation_range(elevation, label, where)
     profile = _RawProfile(label=label, elevation=elevation, where=where, report=report,
                           file_smoothing_m=file_smoothing)
     if "latitude_deg" in columns:
@@ -792,6 +801,7 @@ def _read_gpx(text: str, label: str) -> _RawProfile:
         if bad.size:
             raise InputError(f"{label} {where[bad[0]]}: {column} is not a finite number.")
     _require_coordinate_ranges(latitude, longitude, label, where)
+    _require_elevation_range(elevation, label, where)
     report = [f"Read {len(points)} points from {label} ({what})."]
     return _RawProfile(label=label, elevation=elevation, latitude=latitude, longitude=longitude,
                        where=where, report=report)
@@ -826,7 +836,7 @@ def _build_route(profile: _RawProfile, name: str, source: str, smoothing_m: floa
     longitude = None if profile.longitude is None else profile.longitude[keep]
     if smoothing_m > 0.0:
         grid, elevation_out, lat_out, lon_out, heading, limits_out = _resample_and_smooth(
-            distance, elevation, latitude, longitude, limits, smoothing_m, report)
+            distance, elevation, latitude, longitude, limits, smoothing_m, report, profile.label)
     else:
         grid, elevation_out, lat_out, lon_out, limits_out = distance, elevation, latitude, longitude, limits
         heading = None
@@ -901,7 +911,7 @@ def _forward_filled_limits(limits, n):
     return filled
 
 
-def _resample_and_smooth(distance, elevation, latitude, longitude, limits, smoothing_m, report):
+def _resample_and_smooth(distance, elevation, latitude, longitude, limits, smoothing_m, report, label="route"):
     length = distance[-1]
     median = float(np.median(np.diff(distance)))
     target = min(max(median, MIN_SPACING_M), MAX_SPACING_M)
@@ -931,7 +941,7 @@ def _resample_and_smooth(distance, elevation, latitude, longitude, limits, smoot
     lon_unwrapped = np.unwrap(longitude, period=360.0)
     lat_u = np.interp(uniform, distance, latitude)
     lon_u = np.interp(uniform, distance, lon_unwrapped)
-    heading_u = smooth_on_circle(node_headings(lat_u, lon_u), spacing, smoothing_m)
+    heading_u = smooth_on_circle(node_headings(lat_u, lon_u, label), spacing, smoothing_m)
     radians = np.radians(heading_u)
     heading = np.degrees(np.arctan2(np.interp(grid, uniform, np.sin(radians)),
                                     np.interp(grid, uniform, np.cos(radians))))
@@ -1155,6 +1165,20 @@ def _require_strictly_increasing(distance, label):
             f"{label}: distance_m[{i}] = {distance[i]:g} is not greater than "
             f"distance_m[{i - 1}] = {distance[i - 1]:g}; distance must strictly increase."
         )
+
+
+#: Elevations a road can have [m]: the shore of the Dead Sea is at -430 m, the highest
+#: roads lie below 6,000 m; beyond these bounds a value is a unit or typing error.
+ELEVATION_RANGE_M = (-1000.0, 10000.0)
+
+
+def _require_elevation_range(elevation, label, where=None):
+    low, high = ELEVATION_RANGE_M
+    bad = np.flatnonzero((elevation < low) | (elevation > high))
+    if bad.size:
+        i = bad[0]
+        place = f"{label} {where[i]}" if where is not None else f"{label}: point {i}"
+        raise InputError(f"{place}: elevation_m {elevation[i]:g} is outside [{low:g}, {high:g}] m.")
 
 
 def _require_coordinate_ranges(latitude, longitude, label, where=None):

@@ -15,8 +15,9 @@ cells, missing cells, truncation), random GPX documents and random bytes.
 Numbers too large to resample or smooth have their own deterministic test; the random
 strategies keep distances within :data:`SAFE_DISTANCE_M` and smoothing lengths within
 :data:`SAFE_SMOOTHING_M`, because a route of 1e10 m is resampled to ~5e7 points (gigabytes
-and tens of seconds) rather than refused.  Known failure classes are pinned down by the
-``xfail(strict=True)`` tests at the end.
+and tens of seconds) rather than refused.  The failure classes the fuzzing found (a file
+not named in a heading error, huge elevations, a form feed inside a row) have their own
+tests at the end.
 """
 
 from __future__ import annotations
@@ -43,10 +44,6 @@ SAFE_SMOOTHING_M = 1e5
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 SMALL_FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
-#: The one known message that does not name the file (node_headings is called without the
-#: file's label when resampling): tolerated by the property tests so that they stay
-#: deterministic, and pinned down by the xfail tests at the end.  Remove once those pass.
-KNOWN_UNNAMED_MESSAGE = "route: all coordinates are the same point, so there is no heading."
 
 _FOLDER = tempfile.TemporaryDirectory(prefix="route_fuzz_")
 _NAMES = itertools.count()
@@ -76,8 +73,7 @@ def assert_route_or_input_error(path: Path, smoothing_m=None):
         message = str(error)
         assert message.strip(), "an empty error message"
         assert "\n" not in message and "\r" not in message, f"a message of several lines: {message!r}"
-        if message != KNOWN_UNNAMED_MESSAGE:
-            assert str(path) in message, f"the message does not name the file: {message!r}"
+        assert str(path) in message, f"the message does not name the file: {message!r}"
         return None
     distance = route.distance_m
     assert distance.ndim == 1 and distance.size >= 2
@@ -438,22 +434,16 @@ def _assert_names_the_file(text: str, suffix: str = ".csv") -> None:
         assert str(path) in str(error), str(error)
 
 
-@pytest.mark.xfail(strict=True, reason="node_headings is called without the file's label: the message says 'route:', not the file")
 def test_identical_coordinates_with_a_distance_column_name_the_file():
     _assert_names_the_file("distance_m,latitude_deg,longitude_deg,elevation_m\n0,10,10,0\n100,10,10,1\n")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "a 12 m out-and-back track is resampled to its two ends, which coincide: node_headings then "
-    "refuses it as 'all coordinates are the same point', without the file's name (found by "
-    "test_valid_gpx_tracks_load)"))
 def test_an_out_and_back_track_names_the_file():
     points = [(-23.6999451, 133.87), (-23.7, 133.87), (-23.6999451, 133.87)]
     track = "".join(f'<trkpt lat="{lat}" lon="{lon}"><ele>0.0</ele></trkpt>' for lat, lon in points)
     _assert_names_the_file(f'<gpx version="1.1" creator="t"><trk><trkseg>{track}</trkseg></trk></gpx>', ".gpx")
 
 
-@pytest.mark.xfail(strict=True, reason="elevations of 1e308 overflow in the smoothing: the message says 'elevation_m[0] is nan', no line")
 def test_a_huge_elevation_is_refused_with_its_line():
     path = write_file("distance_m,elevation_m\n0,1e308\n100,-1e308\n200,0\n")
     with pytest.raises(InputError) as caught:
@@ -461,7 +451,6 @@ def test_a_huge_elevation_is_refused_with_its_line():
     assert "line 2" in str(caught.value) or "line 3" in str(caught.value), str(caught.value)
 
 
-@pytest.mark.xfail(strict=True, reason="str.splitlines also splits on form feed (and U+2028, \\x1c-\\x1e, \\x85): a valid row is cut in two")
 def test_a_form_feed_inside_a_row_does_not_split_it():
     # float(" \x0c1") is 1.0: the row '100,\x0c1' is valid, and the file has 3 rows
     route = assert_route_or_input_error(write_file("distance_m,elevation_m\n0,0\n100,\x0c1\n200,2\n"), 0.0)
