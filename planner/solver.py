@@ -297,7 +297,7 @@ def _guess_from_speed(model, stretch, boundary, speed, scales, method):
 
 
 #: Rounds of mesh refinement after the first solve [-].
-MAX_REFINEMENTS = 6
+MAX_REFINEMENTS = 10
 #: Refinement stops once the mesh has grown by this factor [-] ...
 MAX_NODE_GROWTH = 4.0
 #: ... and has this many nodes [-] (small problems may grow further: their solves are cheap).
