@@ -386,7 +386,8 @@ def solve_stretch(
             agrees = max(time_error, energy_error) <= RESIMULATION_TOLERANCE
             if refinements and not reserve_j and dip > RESIMULATION_TOLERANCE and agrees:
                 reserve_j = FLOOR_RESERVE_FACTOR * dip * run.throughput_j
-                starts = [("previous plan", plan.speed_mps)]
+                # (a Hermite-Simpson plan lists its midpoints too: its node speeds only)
+                starts = [("previous plan", np.interp(stretch.distance_m, plan.distance_m, plan.speed_mps))]
                 continue
             break
         round_index += 1

@@ -349,3 +349,18 @@ def test_a_failed_hermite_simpson_solve_falls_back_to_the_trapezoidal_rule():
     summary = plan.summary()
     assert summary["transcription"] == "trapezoidal"
     assert "Hermite-Simpson failed" in summary["transcription_fallback"]
+
+
+def test_a_hermite_simpson_plan_solved_again_with_a_floor_reserve_gives_a_plan():
+    # Benchmark case 155 of seed 1 (500 cases): 24 km on 5 Wh under 784 W, from rest to
+    # rest, Hermite-Simpson.  Its plan dipped below the floor between nodes after the
+    # refinement, and the re-solve with a reserve started from the plan's speeds, which
+    # list the Hermite-Simpson midpoints too: a traceback (arrays of 2n-1 speeds on n nodes).
+    case = generator.random_case(generator.case_rng(1, 155), 5.0, 100.0, label="seed 1 case 155")
+    scenario, route = case.scenario(), case.route()
+    assert scenario.solver.transcription == "hermite-simpson"
+    plan = solve(scenario, route, SolveOptions(quiet=True))
+    assert_consistent(plan, scenario, route)
+    summary = plan.summary()
+    print(f"\nfloor reserve {summary['floor_reserve_wh']:.4f} Wh, transcription {summary['transcription']}")
+    assert summary["floor_reserve_wh"] > 0.0, "the case no longer takes the reserve path it pins down"
