@@ -123,10 +123,11 @@ class VehicleModel:
         factor = 1.0 if self.yaw_factor is None else self.yaw_factor(yaw)
         return axial, factor
 
-    def resisting_force(self, speed, grade, distance=0.0, time=0.0, heading_deg=None, wind=None):
-        """D + R + W_x [N] at ``speed`` [m s^-1] on ``grade`` [rad] (eq. 2.18)."""
+    def road_load(self, speed, grade, distance=0.0, time=0.0, heading_deg=None, wind=None):
+        """Drag D, rolling resistance R and weight along the road W_x [N] of this car at
+        ``speed`` [m s^-1] on ``grade`` [rad], in the air at (distance, time)."""
         axial, factor = self.air(speed, distance, time, heading_deg, wind)
-        drag, rolling, weight_along = physics.road_load(
+        return physics.road_load(
             speed,
             grade,
             mass=self.car.mass_kg,
@@ -138,6 +139,10 @@ class VehicleModel:
             axial_air_speed=axial,
             drag_factor=factor,
         )
+
+    def resisting_force(self, speed, grade, distance=0.0, time=0.0, heading_deg=None, wind=None):
+        """D + R + W_x [N] at ``speed`` [m s^-1] on ``grade`` [rad] (eq. 2.18)."""
+        drag, rolling, weight_along = self.road_load(speed, grade, distance, time, heading_deg, wind)
         return drag + rolling + weight_along
 
     def air_and_rolling_force(self, speed, grade, distance=0.0, time=0.0, heading_deg=None, wind=None):

@@ -119,11 +119,11 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
     horizons = [route.length_m / speed + 3600.0 for speed in (HORIZON_SPEED_MPS, SLOWEST_SPEED_MPS)]
     if solar_model is not None or scenario.solar.model != "clear-sky":
         horizons = horizons[-1:]  # only the clear-sky tables depend on the horizon
+    stretch = sample_stretch(route, stretch_mesh(route, step, boundary.initial_speed_mps), scenario.race.max_speed_kph)
     for horizon_s in horizons:
         last = horizon_s == horizons[-1]
         own_solar, own_wind = models_for(scenario, route, horizon_s) if not (solar_model and wind_model) else (None, None)
         model = VehicleModel(scenario, solar_model or own_solar, wind_model or own_wind)
-        stretch = sample_stretch(route, stretch_mesh(route, step, boundary.initial_speed_mps), scenario.race.max_speed_kph)
         check_climbable(model, stretch)
         try:
             plan = solve_stretch_with_fallback(
@@ -666,19 +666,7 @@ def build_plan(model: VehicleModel, stretch, values: dict, capacity_j: float, sc
         else:
             node_mean[name] = values[name]
     car = model.car
-    axial, factor = model.air(speed, s, clock, stretch.heading_deg)
-    drag, rolling, along = physics.road_load(
-        speed,
-        stretch.grade_rad,
-        mass=car.mass_kg,
-        drag_area=car.drag_area_m2,
-        lift_area=car.lift_area_m2,
-        mu1=car.mu1,
-        mu2=car.mu2_s_per_m,
-        density=model.density,
-        axial_air_speed=axial,
-        drag_factor=factor,
-    )
+    drag, rolling, along = model.road_load(speed, stretch.grade_rad, s, clock, stretch.heading_deg)
     solar = np.broadcast_to(np.asarray(model.solar_model.power_w(s, clock), dtype=float), s.shape).copy()
     battery = model.battery_power(speed, node_mean["drive"], node_mean["regen"], s, clock)
     node_wheel = node_mean["drive"] - node_mean["regen"] - node_mean["brake"]

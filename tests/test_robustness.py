@@ -336,13 +336,19 @@ def test_hermite_simpson_stop_at_the_finish_gives_a_plan():
     assert plan.speed_mps[-1] == pytest.approx(0.0, abs=1e-9)
 
 
+def benchmark_case(index: int):
+    """Scenario and route of case ``index`` of the robustness benchmark's default run
+    (seed 1, 5 to 100 km)."""
+    case = generator.random_case(generator.case_rng(1, index), 5.0, 100.0, label=f"seed 1 case {index}")
+    return case.scenario(), case.route()
+
+
 def test_a_failed_hermite_simpson_solve_falls_back_to_the_trapezoidal_rule():
     # Benchmark case 15 of seed 1: 96 km, 141 Wh (a tenth of the need) under 1103 W, from
     # rest, Hermite-Simpson at 1.9 km steps.  IPOPT finds the Hermite-Simpson NLP
     # infeasible from both starts although a cruise finishes; the trapezoidal rule on the
     # same mesh gives a plan, and the plan says which rule made it and why.
-    case = generator.random_case(generator.case_rng(1, 15), 5.0, 100.0, label="seed 1 case 15")
-    scenario, route = case.scenario(), case.route()
+    scenario, route = benchmark_case(15)
     assert scenario.solver.transcription == "hermite-simpson"
     plan = solve(scenario, route, SolveOptions(quiet=True))
     assert_consistent(plan, scenario, route)
@@ -356,8 +362,7 @@ def test_a_hermite_simpson_plan_solved_again_with_a_floor_reserve_gives_a_plan()
     # rest, Hermite-Simpson.  Its plan dipped below the floor between nodes after the
     # refinement, and the re-solve with a reserve started from the plan's speeds, which
     # list the Hermite-Simpson midpoints too: a traceback (arrays of 2n-1 speeds on n nodes).
-    case = generator.random_case(generator.case_rng(1, 155), 5.0, 100.0, label="seed 1 case 155")
-    scenario, route = case.scenario(), case.route()
+    scenario, route = benchmark_case(155)
     assert scenario.solver.transcription == "hermite-simpson"
     plan = solve(scenario, route, SolveOptions(quiet=True))
     assert_consistent(plan, scenario, route)
