@@ -34,8 +34,9 @@ def speed_envelope(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     v = np.asarray(stretch.speed_limit_mps, dtype=float).copy()
     if boundary.initial_speed_mps is not None:
         v[0] = min(boundary.initial_speed_mps, v[0])
-    if isinstance(boundary.final_speed, float):
-        v[-1] = min(boundary.final_speed, v[-1])
+    finish = _fixed_finish_speed(boundary)
+    if finish is not None:
+        v[-1] = min(finish, v[-1])
     ds = np.diff(s)
     mass = model.effective_mass
     brakes = car.max_brake_force_n + (car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
@@ -54,18 +55,78 @@ def speed_envelope(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     return v
 
 
-def limited_profile(envelope: np.ndarray, cruise_mps: float, boundary: Boundary) -> np.ndarray:
+def _fixed_finish_speed(boundary: Boundary):
+    """The finish speed the stretch must reach [m s^-1], or None where it is free."""
+    if isinstance(boundary.final_speed, float):
+        return boundary.final_speed
+    if boundary.final_speed == "initial" and boundary.initial_speed_mps is not None:
+        return float(boundary.initial_speed_mps)
+    return None
+
+
+def boundary_ramps(model: VehicleModel, stretch: Stretch, boundary: Boundary) -> np.ndarray:
+    """Least node speeds that join a slow cruise to fixed start and finish speeds [m s^-1].
+
+    From a fixed start speed the car coasts down (the road load alone slows it, so its
+    kinetic energy is spent on the road, not the brakes); into a fixed finish speed it
+    must be going at least as fast as full motor force and power can bring up to it
+    (a backward pass in ``v^2``).  Where neither applies the ramp is zero.
+
+    Parameters
+    ----------
+    model : vehicle model
+    stretch : route at the nodes
+    boundary : boundary conditions (start and finish speeds)
+    """
+    car = model.car
+    s, grade = stretch.distance_m, stretch.grade_rad
+    ds = np.diff(s)
+    mass = model.effective_mass
+    ramp = np.zeros(s.size)
+    if boundary.initial_speed_mps is not None:
+        ramp[0] = boundary.initial_speed_mps
+        for k in range(s.size - 1):
+            load = float(model.resisting_force(ramp[k], grade[k], s[k]))
+            ramp[k + 1] = min(ramp[k], np.sqrt(max(ramp[k] ** 2 - 2.0 * ds[k] * load / mass, 0.0)))
+            if ramp[k + 1] <= 0.0:
+                break
+    finish = _fixed_finish_speed(boundary)
+    if finish is not None:
+        rising = np.zeros(s.size)
+        rising[-1] = finish
+        for k in range(s.size - 2, -1, -1):
+            speed = max(rising[k + 1], 0.5)
+            force = min(car.max_drive_force_n, car.max_drive_power_w / speed)
+            load = float(model.resisting_force(rising[k + 1], grade[k + 1], s[k + 1]))
+            rising[k] = np.sqrt(max(rising[k + 1] ** 2 - 2.0 * ds[k] * (force - load) / mass, 0.0))
+            if rising[k] <= 0.0:
+                break
+        ramp = np.maximum(ramp, rising)
+    return ramp
+
+
+def limited_profile(envelope: np.ndarray, cruise_mps, boundary: Boundary, ramps: np.ndarray | None = None) -> np.ndarray:
     """Node speeds of a cruise at ``cruise_mps`` under the speed envelope [m s^-1].
 
     Parameters
     ----------
     envelope : :func:`speed_envelope` of the stretch [m s^-1]
-    cruise_mps : wished speed [m s^-1]
-    boundary : boundary conditions ("initial" finish speed is matched to the start)
+    cruise_mps : wished speed, one or per node [m s^-1]
+    boundary : boundary conditions: fixed start and finish speeds are kept, a free
+        "initial" finish speed is matched to the start
+    ramps : :func:`boundary_ramps`, the least speeds joining a cruise below the start or
+        finish speed to it [m s^-1]
     """
     v = np.minimum(envelope, cruise_mps)
+    if ramps is not None:
+        v = np.minimum(envelope, np.maximum(v, ramps))
     v[1:-1] = np.maximum(v[1:-1], np.minimum(CREEP_SPEED, envelope[1:-1]))
-    if boundary.final_speed == "initial":
+    if boundary.initial_speed_mps is not None:
+        v[0] = envelope[0]
+    finish = _fixed_finish_speed(boundary)
+    if finish is not None:
+        v[-1] = envelope[-1]
+    elif boundary.final_speed == "initial":
         v[0] = v[-1] = min(v[0], v[-1])
     return v
 

@@ -68,7 +68,7 @@ import numpy as np
 from . import mesh as mesh_module
 from . import physics
 from .errors import InfeasibleError, InputError, SolverFailure
-from .guess import interval_controls, limited_profile, speed_envelope
+from .guess import boundary_ramps, interval_controls, limited_profile, speed_envelope
 from .plan import J_PER_WH, Plan
 from .problem import (
     CREEP_SPEED,
@@ -798,7 +798,7 @@ def _guess_phase(ctx: _Race, phase: Phase, first: bool, last: bool, s0: float, s
     boundary.start_time_s, boundary.initial_energy_j = time, energy
     envelope = speed_envelope(ctx.model, stretch, boundary)
     wished = np.maximum(np.asarray(speed_at(nodes), dtype=float), CREEP_SPEED)
-    speed = limited_profile(envelope, wished, boundary)
+    speed = limited_profile(envelope, wished, boundary, boundary_ramps(ctx.model, stretch, boundary))
     run = resimulate(
         ctx.model,
         nodes,

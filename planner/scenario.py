@@ -391,7 +391,7 @@ def _show_full(value: Any, depth: int) -> str:
         return "[" + ", ".join(shown) + ("" if len(value) <= 8 else ", ...") + "]"
     if isinstance(value, dict):
         items = list(value.items())[:8]
-        return "{" + ", ".join(f"{k} = {_show_full(v, depth + 1)}" for k, v in items) + "}"
+        return "{" + ", ".join(f"{_key_text(k)} = {_show_full(v, depth + 1)}" for k, v in items) + "}"
     return repr(value)
 
 

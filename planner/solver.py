@@ -25,7 +25,7 @@ import numpy as np
 from . import mesh as mesh_module
 from . import physics
 from .errors import InfeasibleError, SolverFailure
-from .guess import interval_controls, limited_profile, node_controls, speed_envelope
+from .guess import boundary_ramps, interval_controls, limited_profile, node_controls, speed_envelope
 from .plan import J_PER_WH, Plan
 from .problem import VehicleModel, boundary_from_scenario, sample_stretch
 from .resimulate import resimulate
@@ -173,8 +173,11 @@ def _typical_speed(stretch, boundary) -> float:
     return float(np.clip(np.median(np.minimum(stretch.speed_limit_mps, 40.0)) * 0.6, 5.0, 30.0))
 
 
-def drive_stretch(model: VehicleModel, stretch, boundary, speed, substeps: int = 1):
-    """Re-simulate node speeds over a stretch from its start state (guesses and scans)."""
+def drive_stretch(model: VehicleModel, stretch, boundary, speed, substeps: int = 1, ceiling: bool = True):
+    """Re-simulate node speeds over a stretch from its start state (guesses and scans).
+
+    With ``ceiling`` a full battery spills the array's surplus, as the car's would;
+    without it the battery banks everything (a guess's bookkeeping, not a car)."""
     return resimulate(
         model,
         stretch.distance_m,
@@ -183,6 +186,7 @@ def drive_stretch(model: VehicleModel, stretch, boundary, speed, substeps: int =
         heading_deg_at=None if stretch.heading_deg is None else circular_interpolator(stretch.distance_m, stretch.heading_deg),
         start_time_s=boundary.start_time_s,
         initial_energy_j=boundary.initial_energy_j,
+        max_energy_j=boundary.max_energy_j if ceiling else None,
         substeps=substeps,
     )
 
@@ -190,40 +194,60 @@ def drive_stretch(model: VehicleModel, stretch, boundary, speed, substeps: int =
 def cruise_guess(model: VehicleModel, stretch, boundary, energy_budget_j: float):
     """A cruise-speed first guess whose battery energy just meets the budget.
 
-    Returns the node speeds [m s^-1] and the re-simulation of that profile.
+    The fastest cruise that finishes with the battery's ceiling and floor respected;
+    where none does (a small battery under a sun that changes through the day), the
+    cruise that would finish were the battery as large as it needs to be, which is still
+    the better first guess.
+
+    Returns
+    -------
+    node speeds [m s^-1], the re-simulation of that profile (battery with its ceiling),
+    and whether that cruise finishes within the battery's limits
     """
     limit = float(np.max(stretch.speed_limit_mps))
     envelope = speed_envelope(model, stretch, boundary)
+    ramps = boundary_ramps(model, stretch, boundary)
 
-    def drive(cruise):
-        speed = limited_profile(envelope, cruise, boundary)
-        return speed, drive_stretch(model, stretch, boundary, speed, substeps=2)
+    def drive(cruise, ceiling):
+        speed = limited_profile(envelope, cruise, boundary, ramps)
+        return speed, drive_stretch(model, stretch, boundary, speed, substeps=2, ceiling=ceiling)
 
-    low, high = 1.0, limit
-    speed, run = drive(high)
-    if boundary.initial_energy_j - run.final_energy_j <= energy_budget_j and np.min(run.energy_j) >= boundary.min_energy_j:
-        return speed, run
-    best = drive(low)
-    for _ in range(40):
-        middle = 0.5 * (low + high)
-        candidate = drive(middle)
-        ok = boundary.initial_energy_j - candidate[1].final_energy_j <= energy_budget_j and np.min(candidate[1].energy_j) >= boundary.min_energy_j
-        if ok:
-            low, best = middle, candidate
-        else:
-            high = middle
-        if high - low < 1e-2:
-            break
-    return best
+    def finishes(run):
+        return boundary.initial_energy_j - run.final_energy_j <= energy_budget_j and np.min(run.energy_j) >= boundary.min_energy_j
+
+    def fastest(ceiling):
+        low, high = 1.0, limit
+        speed, run = drive(high, ceiling)
+        if finishes(run):
+            return speed, run, True
+        best, found = drive(low, ceiling), False
+        found = finishes(best[1])
+        for _ in range(40):
+            middle = 0.5 * (low + high)
+            candidate = drive(middle, ceiling)
+            if finishes(candidate[1]):
+                low, best, found = middle, candidate, True
+            else:
+                high = middle
+            if high - low < 1e-2:
+                break
+        return best[0], best[1], found
+
+    speed, run, found = fastest(ceiling=True)
+    if not found:
+        speed, _, _ = fastest(ceiling=False)
+        run = drive_stretch(model, stretch, boundary, speed, substeps=2)
+    return speed, run, found
 
 
 def minimum_cruise_energy(model: VehicleModel, stretch, boundary) -> float:
     """Least energy [J] any cruise speed needs to finish (scan over cruise speeds)."""
     limit = float(np.max(stretch.speed_limit_mps))
     envelope = speed_envelope(model, stretch, boundary)
+    ramps = boundary_ramps(model, stretch, boundary)
     needs = []
     for cruise in np.linspace(1.0, limit, 40):
-        speed = limited_profile(envelope, cruise, boundary)
+        speed = limited_profile(envelope, cruise, boundary, ramps)
         run = drive_stretch(model, stretch, boundary, speed, substeps=1)
         needs.append(boundary.initial_energy_j - run.final_energy_j)
     return float(np.min(needs))
@@ -297,11 +321,11 @@ def _guess_from_speed(model, stretch, boundary, speed, scales, method):
 
 
 #: Rounds of mesh refinement after the first solve [-].
-MAX_REFINEMENTS = 10
+MAX_REFINEMENTS = 14
 #: Refinement stops once the mesh has grown by this factor [-] ...
 MAX_NODE_GROWTH = 4.0
 #: ... and has this many nodes [-] (small problems may grow further: their solves are cheap).
-MIN_NODE_CAP = 800
+MIN_NODE_CAP = 2400
 #: Reserve above the battery floor, as a multiple of the last re-simulated dip below it [-].
 FLOOR_RESERVE_FACTOR = 1.5
 
@@ -318,10 +342,9 @@ def solve_stretch(
     method = scenario.solver.transcription
     budget = boundary.initial_energy_j - boundary.final_min_energy_j
     clock = _time.perf_counter()
-    first_speed, first_run = cruise_guess(model, stretch, boundary, budget)
-    shortfall = (boundary.initial_energy_j - first_run.final_energy_j) - budget
+    first_speed, first_run, cruise_finishes = cruise_guess(model, stretch, boundary, budget)
     tentative = None
-    if shortfall > 1e-6 * max(budget, 1.0) or np.min(first_run.energy_j) < boundary.min_energy_j - 1e-6 * boundary.max_energy_j:
+    if not cruise_finishes:
         least = minimum_cruise_energy(model, stretch, boundary)
         missing = max(least - budget, 0.0) / J_PER_WH
         tentative = InfeasibleError(
@@ -346,6 +369,7 @@ def solve_stretch(
     plan = None
     refinements = MAX_REFINEMENTS if refinements is None else refinements
     first_nodes = stretch.distance_m.size
+    first_mesh, first_starts = stretch.distance_m, list(starts)
     previous = previous_run = run = None
     # Energy held back above the floor [J]: when the refinement is spent and the
     # re-simulated battery still dips below the floor between nodes (by more than the
@@ -359,6 +383,11 @@ def solve_stretch(
     while True:
         nlp_boundary = replace(boundary, min_energy_j=boundary.min_energy_j + reserve_j)
         plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, starts, quiet, attempts)
+        if plan is None and round_index > 0:
+            # a refined mesh may fail from the previous plan (a local optimum whose
+            # pulses the finer mesh cannot follow): the first guesses, on the new mesh
+            fresh = [(name, np.interp(stretch.distance_m, first_mesh, speed)) for name, speed in first_starts]
+            plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, fresh, quiet, attempts)
         if plan is None:
             # a refined mesh that fails to solve leaves the last good plan standing
             plan, run = previous, previous_run

@@ -32,6 +32,7 @@ from planner import physics
 from planner.errors import InfeasibleError, SolverFailure
 from planner.route import Route
 from planner.solver import SolveOptions, solve
+from planner import solver as solver_module
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Seed of the corpus (each case draws from numpy.random.default_rng([seed, index])).
@@ -357,11 +358,15 @@ def test_a_failed_hermite_simpson_solve_falls_back_to_the_trapezoidal_rule():
     assert "Hermite-Simpson failed" in summary["transcription_fallback"]
 
 
-def test_a_hermite_simpson_plan_solved_again_with_a_floor_reserve_gives_a_plan():
+def test_a_hermite_simpson_plan_solved_again_with_a_floor_reserve_gives_a_plan(monkeypatch):
     # Benchmark case 155 of seed 1 (500 cases): 24 km on 5 Wh under 784 W, from rest to
     # rest, Hermite-Simpson.  Its plan dipped below the floor between nodes after the
     # refinement, and the re-solve with a reserve started from the plan's speeds, which
     # list the Hermite-Simpson midpoints too: a traceback (arrays of 2n-1 speeds on n nodes).
+    # The refinement ran out at 800 nodes and 10 rounds then; with those limits the case
+    # still takes the reserve path (with today's it converges before).
+    monkeypatch.setattr(solver_module, "MIN_NODE_CAP", 800)
+    monkeypatch.setattr(solver_module, "MAX_REFINEMENTS", 10)
     scenario, route = benchmark_case(155)
     assert scenario.solver.transcription == "hermite-simpson"
     plan = solve(scenario, route, SolveOptions(quiet=True))
