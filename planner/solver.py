@@ -326,6 +326,10 @@ MAX_REFINEMENTS = 14
 MAX_NODE_GROWTH = 4.0
 #: ... and has this many nodes [-] (small problems may grow further: their solves are cheap).
 MIN_NODE_CAP = 2400
+#: Intervals shorter than this are not split [m]: below a metre the collocation's
+#: conditioning suffers (one random case's start from rest was halved to 4 cm, and IPOPT
+#: then called the refined problem infeasible) while a driver cannot follow the detail.
+SHORTEST_SPLIT_M = 2.0
 #: Reserve above the battery floor, as a multiple of the last re-simulated dip below it [-].
 FLOOR_RESERVE_FACTOR = 1.5
 
@@ -410,7 +414,14 @@ def solve_stretch(
         converged = max(errors) <= 0.5 * RESIMULATION_TOLERANCE
         if converged:
             break
-        if round_index >= refinements or stretch.distance_m.size > max(MAX_NODE_GROWTH * first_nodes, MIN_NODE_CAP):
+        spent = round_index >= refinements or stretch.distance_m.size > max(MAX_NODE_GROWTH * first_nodes, MIN_NODE_CAP)
+        if not spent:
+            refined = refine_nodes(
+                plan, run, extra=coarse_power, bookkeeping=method == "trapezoidal", floor_j=boundary.min_energy_j
+            )
+            # (nothing left to split: every flagged interval is already at the shortest)
+            spent = refined.size == stretch.distance_m.size
+        if spent:
             dip = _floor_dip(plan, run, boundary)
             agrees = max(time_error, energy_error) <= RESIMULATION_TOLERANCE
             if refinements and not reserve_j and dip > RESIMULATION_TOLERANCE and agrees:
@@ -420,9 +431,6 @@ def solve_stretch(
                 continue
             break
         round_index += 1
-        refined = refine_nodes(
-            plan, run, extra=coarse_power, bookkeeping=method == "trapezoidal", floor_j=boundary.min_energy_j
-        )
         stretch = sample_stretch(route, refined, scenario.race.max_speed_kph)
         starts = [("previous mesh", np.interp(refined, plan.distance_m, plan.speed_mps))]
     if plan is not None and accepted is not None and accepted[0] is not plan:
@@ -566,7 +574,9 @@ def refine_nodes(
         # that holds each flagged half-interval, at its midpoint (a plan point already).
         nodes = plan.distance_m[0::2]
         split = np.unique(worst // 2)
+        split = split[np.diff(nodes)[split] >= SHORTEST_SPLIT_M]
         return np.unique(np.concatenate([nodes, plan.distance_m[2 * split + 1]]))
+    worst = worst[np.diff(plan.distance_m)[worst] >= SHORTEST_SPLIT_M]
     midpoints = 0.5 * (plan.distance_m[worst] + plan.distance_m[worst + 1])
     return np.unique(np.concatenate([plan.distance_m, midpoints]))
 

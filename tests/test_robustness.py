@@ -374,3 +374,49 @@ def test_a_hermite_simpson_plan_solved_again_with_a_floor_reserve_gives_a_plan(m
     summary = plan.summary()
     print(f"\nfloor reserve {summary['floor_reserve_wh']:.4f} Wh, transcription {summary['transcription']}")
     assert summary["floor_reserve_wh"] > 0.0, "the case no longer takes the reserve path it pins down"
+
+
+def test_a_cruise_judged_with_its_fixed_start_speed_diagnoses_a_hopeless_battery():
+    # Benchmark case 392: 56 km and 988 m of climbing on 87 Wh, from 59 km/h back to
+    # 59 km/h.  The cruise that was to tell whether the race can be finished started at
+    # 1 m/s, not 59 km/h, and seemed to finish; IPOPT's "infeasible" then came out as a
+    # solver failure.  With the start and finish speeds kept (and ramps into them) no
+    # cruise finishes and the race is diagnosed, with the Wh missing.
+    scenario, route = benchmark_case(392)
+    with pytest.raises(InfeasibleError) as caught:
+        solve(scenario, route, SolveOptions(quiet=True))
+    assert caught.value.shortfall_wh > 10.0
+    assert "Wh missing" in str(caught.value)
+
+
+def test_a_cruise_cannot_bank_sun_above_a_full_battery():
+    # Benchmark case 303: 18.8 km on a 5 Wh battery under 859 W, with a 50 km/h limit
+    # to slow for and 74 km/h to regain at the finish.  The cruise banked the midday
+    # surplus above the full battery and spent it on the last acceleration; held to its
+    # ceiling it cannot, and the race is diagnosed rather than reported as a failure.
+    scenario, route = benchmark_case(303)
+    with pytest.raises(InfeasibleError) as caught:
+        solve(scenario, route, SolveOptions(quiet=True))
+    assert caught.value.shortfall_wh > 0.0
+
+
+def test_a_refined_mesh_that_fails_from_the_previous_plan_is_tried_from_the_first_guesses():
+    # Benchmark case 348: power-limited climbs at 1.6 km steps; the first refined mesh
+    # (112 nodes) is infeasible for IPOPT from the previous plan's pulses, which left the
+    # coarse plan 1 % off in time.  From the dynamic-programming guess it solves, and the
+    # refinement goes on to a plan within the tolerance.
+    scenario, route = benchmark_case(348)
+    plan = solve(scenario, route, SolveOptions(quiet=True))
+    assert_consistent(plan, scenario, route)
+    assert any("dynamic programming start" in attempt and "optimal" in attempt
+               for attempt in plan.summary()["attempts"][2:])
+
+
+def test_the_refinement_stops_splitting_at_a_shortest_interval():
+    # Benchmark case 269: a 12.7 km solar crawl on 5 Wh from rest to rest.  The
+    # refinement halved the start's 5 m intervals down to 4 cm, and IPOPT called the
+    # 755-node problem infeasible.  Intervals under SHORTEST_SPLIT_M are no longer split.
+    scenario, route = benchmark_case(269)
+    plan = solve(scenario, route, SolveOptions(quiet=True))
+    assert_consistent(plan, scenario, route)
+    assert np.min(np.diff(plan.distance_m)) >= 0.5 * solver_module.SHORTEST_SPLIT_M - 1e-9
