@@ -2,7 +2,8 @@
 
 The cheapest is a cruise at one speed, cut down by the speed limits and by what the motor
 can accelerate and the brakes can stop (a forward-backward pass over distance, in
-``v^2``), with the cruise speed chosen by bisection so the battery just meets its budget.
+``v^2``), held up near fixed start and finish speeds by the ramps that join them, with
+the cruise speed chosen by bisection so the battery just meets its budget.
 The dynamic-programming plan (:mod:`planner.dp`) is the better, near-global guess where
 it applies.
 """
@@ -95,7 +96,7 @@ def boundary_ramps(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
         rising = np.zeros(s.size)
         rising[-1] = finish
         for k in range(s.size - 2, -1, -1):
-            speed = max(rising[k + 1], 0.5)
+            speed = max(rising[k + 1], CREEP_SPEED)
             force = min(car.max_drive_force_n, car.max_drive_power_w / speed)
             load = float(model.resisting_force(rising[k + 1], grade[k + 1], s[k + 1]))
             rising[k] = np.sqrt(max(rising[k + 1] ** 2 - 2.0 * ds[k] * (force - load) / mass, 0.0))

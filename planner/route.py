@@ -408,7 +408,8 @@ def load_route(path, smoothing_m: float | None = None, name: str | None = None) 
     except InputError:
         raise
     except (ValueError, OverflowError, MemoryError, csv.Error) as error:
-        raise InputError(f"{path}: cannot be used as a route ({str(error).strip() or type(error).__name__}).") from None
+        reason = " ".join(str(error).split()) or type(error).__name__
+        raise InputError(f"{path}: cannot be used as a route ({reason}).") from None
 
 
 def _load_route(path, smoothing_m: float | None = None, name: str | None = None) -> Route:
