@@ -326,10 +326,11 @@ MAX_REFINEMENTS = 14
 MAX_NODE_GROWTH = 4.0
 #: ... and has this many nodes [-] (small problems may grow further: their solves are cheap).
 MIN_NODE_CAP = 2400
-#: Intervals shorter than this are not split [m]: below a metre the collocation's
-#: conditioning suffers (one random case's start from rest was halved to 4 cm, and IPOPT
-#: then called the refined problem infeasible) while a driver cannot follow the detail.
-SHORTEST_SPLIT_M = 2.0
+#: Intervals shorter than this are not split [m]: one random case's start from rest was
+#: halved to 4 cm, and IPOPT then called the refined problem infeasible (it solves with
+#: 1 or 2 m here, not with 0.5 m); a crawl from rest on a tiny battery needs its first
+#: intervals near a metre for the profile's own bookkeeping (2 m is too coarse there).
+SHORTEST_SPLIT_M = 1.0
 #: Reserve above the battery floor, as a multiple of the last re-simulated dip below it [-].
 FLOOR_RESERVE_FACTOR = 1.5
 

@@ -415,7 +415,7 @@ def test_a_refined_mesh_that_fails_from_the_previous_plan_is_tried_from_the_firs
 def test_the_refinement_stops_splitting_at_a_shortest_interval():
     # Benchmark case 269: a 12.7 km solar crawl on 5 Wh from rest to rest.  The
     # refinement halved the start's 5 m intervals down to 4 cm, and IPOPT called the
-    # 755-node problem infeasible.  Intervals under SHORTEST_SPLIT_M are no longer split.
+    # 755-node problem infeasible.  Intervals under SHORTEST_SPLIT_M (1 m) are no longer split.
     scenario, route = benchmark_case(269)
     plan = solve(scenario, route, SolveOptions(quiet=True))
     assert_consistent(plan, scenario, route)
