@@ -571,6 +571,12 @@ def main(argv: list[str] | None = None) -> int:
     with multiprocessing.get_context("spawn").Pool(args.workers, maxtasksperchild=50) as pool:
         for done, outcome in enumerate(pool.imap_unordered(_run_packed, jobs), start=1):
             outcomes.append(outcome)
+            # each case that is not a plan within the target, as it ends (a run stopped
+            # early still tells what it found)
+            outside = outcome.kind == "solved" and not outcome.deviation <= DEVIATION_TARGET
+            if outside or outcome.kind not in ("solved", "infeasible"):
+                print(f"  case {outcome.index}: {outcome.kind} after {outcome.seconds:.0f} s: "
+                      f"{outcome.message.strip().splitlines()[-1][:200] if outcome.message else 'outside the target'}", flush=True)
             if done % 10 == 0 or done == len(jobs):
                 print(f"  {done}/{len(jobs)} cases ({time.perf_counter() - clock:.0f} s)", flush=True)
     outcomes.sort(key=lambda o: o.index)
