@@ -194,10 +194,9 @@ def drive_stretch(model: VehicleModel, stretch, boundary, speed, substeps: int =
 def cruise_guess(model: VehicleModel, stretch, boundary, energy_budget_j: float):
     """A cruise-speed first guess whose battery energy just meets the budget.
 
-    The fastest cruise that finishes with the battery's ceiling and floor respected;
-    where none does (a small battery under a sun that changes through the day), the
-    cruise that would finish were the battery as large as it needs to be, which is still
-    the better first guess.
+    The guess is the fastest cruise that would finish were the battery as large as it
+    needs to be (a full battery's surplus banked); whether the race can be finished is
+    judged with the battery's ceiling and floor, by any cruise.
 
     Returns
     -------
@@ -233,10 +232,13 @@ def cruise_guess(model: VehicleModel, stretch, boundary, energy_budget_j: float)
                 break
         return best[0], best[1], found
 
-    speed, run, found = fastest(ceiling=True)
-    if not found:
-        speed, _, _ = fastest(ceiling=False)
-        run = drive_stretch(model, stretch, boundary, speed, substeps=2)
+    # The guess: the cruise that meets the budget with the battery banking all it is
+    # offered (with the ceiling the bisection settles on a slower cruise, which cost the
+    # WSC survey 219 IPOPT iterations instead of 30).  The verdict: whether any cruise
+    # finishes with the ceiling.
+    speed, _, _ = fastest(ceiling=False)
+    run = drive_stretch(model, stretch, boundary, speed, substeps=2)
+    found = finishes(run) or fastest(ceiling=True)[2]
     return speed, run, found
 
 
@@ -308,7 +310,9 @@ def _ipopt_options(quiet: bool, max_iterations: int, tolerance: float) -> dict:
 
 
 def _guess_from_speed(model, stretch, boundary, speed, scales, method):
-    run = drive_stretch(model, stretch, boundary, speed, substeps=1)
+    # without the ceiling, as the spill zone is chosen from where this battery would
+    # overfill (with it, the WSC survey took 252 IPOPT iterations instead of 30)
+    run = drive_stretch(model, stretch, boundary, speed, substeps=1, ceiling=False)
     time = run.time_s[run.node_index]
     energy = np.clip(run.energy_j[run.node_index], boundary.min_energy_j, boundary.max_energy_j)
     guess = {"speed": speed, "time": time, "energy": energy}
