@@ -31,7 +31,7 @@ def speed_envelope(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     boundary : boundary conditions (start and finish speeds)
     """
     car = model.car
-    s, grade = stretch.distance_m, stretch.grade_rad
+    s = stretch.distance_m
     v = np.asarray(stretch.speed_limit_mps, dtype=float).copy()
     if boundary.initial_speed_mps is not None:
         v[0] = min(boundary.initial_speed_mps, v[0])
@@ -41,19 +41,31 @@ def speed_envelope(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     ds = np.diff(s)
     mass = model.effective_mass
     brakes = car.max_brake_force_n + (car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
-    # Road load at every node for a grid of speeds, so the passes need no physics calls.
-    grid = np.linspace(0.0, max(float(np.max(v)), 1.0), 64)
-    load = model.resisting_force(grid[None, :], grade[:, None], s[:, None])
+    load = _road_load_table(model, stretch, float(np.max(v)))
     for k in range(s.size - 1):
-        speed = max(v[k], 0.5)
-        force = min(car.max_drive_force_n, car.max_drive_power_w / speed)
-        reachable = v[k] ** 2 + 2.0 * ds[k] * (force - np.interp(v[k], grid, load[k])) / mass
+        reachable = v[k] ** 2 + 2.0 * ds[k] * (_full_drive_force(car, v[k]) - load(k, v[k])) / mass
         v[k + 1] = min(v[k + 1], np.sqrt(max(reachable, CREEP_SPEED**2)))
     first_free = 0 if boundary.initial_speed_mps is None else 1
     for k in range(s.size - 2, first_free - 1, -1):
-        stoppable = v[k + 1] ** 2 + 2.0 * ds[k] * (brakes + np.interp(v[k + 1], grid, load[k + 1])) / mass
+        stoppable = v[k + 1] ** 2 + 2.0 * ds[k] * (brakes + load(k + 1, v[k + 1])) / mass
         v[k] = min(v[k], np.sqrt(max(stoppable, 0.0)))
     return v
+
+
+def _road_load_table(model: VehicleModel, stretch: Stretch, top_speed_mps: float):
+    """Road load D + R + W_x [N] at node ``k`` and speed ``v`` [m s^-1], interpolated in
+    a table over 64 speeds up to ``top_speed_mps`` built once, so that the node-by-node
+    passes need no physics calls."""
+    s, grade = stretch.distance_m, stretch.grade_rad
+    grid = np.linspace(0.0, max(top_speed_mps, 1.0), 64)
+    table = model.resisting_force(grid[None, :], grade[:, None], s[:, None])
+    return lambda k, v: float(np.interp(v, grid, table[k]))
+
+
+def _full_drive_force(car, speed_mps: float) -> float:
+    """The motor's largest wheel force at a speed [N]: its force limit, or its power limit
+    at the speed (taken as at least the creep speed)."""
+    return min(car.max_drive_force_n, car.max_drive_power_w / max(speed_mps, CREEP_SPEED))
 
 
 def _fixed_finish_speed(boundary: Boundary):
@@ -79,27 +91,28 @@ def boundary_ramps(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     stretch : route at the nodes
     boundary : boundary conditions (start and finish speeds)
     """
-    car = model.car
-    s, grade = stretch.distance_m, stretch.grade_rad
+    s = stretch.distance_m
     ds = np.diff(s)
     mass = model.effective_mass
+    finish = _fixed_finish_speed(boundary)
+    known = [speed for speed in (boundary.initial_speed_mps, finish) if speed is not None]
+    if not known:
+        return np.zeros(s.size)
+    # (a climb into the finish may need more than the finish speed: up to the limits)
+    load = _road_load_table(model, stretch, max(known + [float(np.max(stretch.speed_limit_mps))]))
     ramp = np.zeros(s.size)
     if boundary.initial_speed_mps is not None:
         ramp[0] = boundary.initial_speed_mps
         for k in range(s.size - 1):
-            load = float(model.resisting_force(ramp[k], grade[k], s[k]))
-            ramp[k + 1] = min(ramp[k], np.sqrt(max(ramp[k] ** 2 - 2.0 * ds[k] * load / mass, 0.0)))
+            ramp[k + 1] = min(ramp[k], np.sqrt(max(ramp[k] ** 2 - 2.0 * ds[k] * load(k, ramp[k]) / mass, 0.0)))
             if ramp[k + 1] <= 0.0:
                 break
-    finish = _fixed_finish_speed(boundary)
     if finish is not None:
         rising = np.zeros(s.size)
         rising[-1] = finish
         for k in range(s.size - 2, -1, -1):
-            speed = max(rising[k + 1], CREEP_SPEED)
-            force = min(car.max_drive_force_n, car.max_drive_power_w / speed)
-            load = float(model.resisting_force(rising[k + 1], grade[k + 1], s[k + 1]))
-            rising[k] = np.sqrt(max(rising[k + 1] ** 2 - 2.0 * ds[k] * (force - load) / mass, 0.0))
+            gain = _full_drive_force(model.car, rising[k + 1]) - load(k + 1, rising[k + 1])
+            rising[k] = np.sqrt(max(rising[k + 1] ** 2 - 2.0 * ds[k] * gain / mass, 0.0))
             if rising[k] <= 0.0:
                 break
         ramp = np.maximum(ramp, rising)

@@ -219,7 +219,7 @@ def cruise_guess(model: VehicleModel, stretch, boundary, energy_budget_j: float)
         speed, run = drive(high, ceiling)
         if finishes(run):
             return speed, run, True
-        best, found = drive(low, ceiling), False
+        best = drive(low, ceiling)
         found = finishes(best[1])
         for _ in range(40):
             middle = 0.5 * (low + high)
@@ -233,9 +233,9 @@ def cruise_guess(model: VehicleModel, stretch, boundary, energy_budget_j: float)
         return best[0], best[1], found
 
     # The guess: the cruise that meets the budget with the battery banking all it is
-    # offered (with the ceiling the bisection settles on a slower cruise, which cost the
-    # WSC survey 219 IPOPT iterations instead of 30).  The verdict: whether any cruise
-    # finishes with the ceiling.
+    # offered (where the ceiling binds, the capped bisection settles on a slower cruise,
+    # and a clear-sky day on a small battery finds none at all).  The verdict: whether
+    # any cruise finishes with the ceiling.
     speed, _, _ = fastest(ceiling=False)
     run = drive_stretch(model, stretch, boundary, speed, substeps=2)
     found = finishes(run) or fastest(ceiling=True)[2]
