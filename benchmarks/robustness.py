@@ -3,7 +3,7 @@
 
 Run by hand from the repository root::
 
-    python benchmarks/robustness.py [--cases 500] [--seed 1] [--workers 2] [--only INDEX]
+    python benchmarks/robustness.py [--cases 500] [--seed 1] [--workers 2] [--only INDEX] [--log FILE]
 
 Each case is drawn from its own generator ``numpy.random.default_rng([seed, index])``,
 so any one case can be run again alone with ``--only INDEX`` (``--verbose`` then shows
@@ -550,6 +550,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", type=int, default=None, help="run this one case, in this process")
     parser.add_argument("--verbose", action="store_true", help="with --only: IPOPT's output")
     parser.add_argument("--no-classify", action="store_true", help="do not sort solver failures into classes")
+    parser.add_argument("--log", type=Path, default=None,
+                        help="append one tab-separated line per case as it ends (index, outcome, seconds, deviation)")
     args = parser.parse_args(argv)
 
     if args.only is not None:
@@ -571,6 +573,10 @@ def main(argv: list[str] | None = None) -> int:
     with multiprocessing.get_context("spawn").Pool(args.workers, maxtasksperchild=50) as pool:
         for done, outcome in enumerate(pool.imap_unordered(_run_packed, jobs), start=1):
             outcomes.append(outcome)
+            if args.log is not None:
+                with args.log.open("a", encoding="utf-8") as log:
+                    log.write(f"{outcome.index}\t{outcome.kind}\t{outcome.seconds:.1f}\t"
+                              f"{outcome.deviation if outcome.kind == 'solved' else ''}\n")
             # each case that is not a plan within the target, as it ends (a run stopped
             # early still tells what it found)
             outside = outcome.kind == "solved" and not outcome.deviation <= DEVIATION_TARGET
