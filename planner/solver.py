@@ -330,11 +330,20 @@ MAX_REFINEMENTS = 14
 MAX_NODE_GROWTH = 4.0
 #: ... and has this many nodes [-] (small problems may grow further: their solves are cheap).
 MIN_NODE_CAP = 2400
+#: Once a plan within the tolerance exists, the refinement towards half the tolerance stops
+#: at this many nodes instead [-]: the larger cap is for plans still outside it (random
+#: cases that stayed 0.1-0.4 % off at 800 nodes converge by 2,400), and refining a plan
+#: already within the tolerance that far cost minutes a case.
+ACCEPTED_NODE_CAP = 800
 #: Intervals shorter than this are not split [m]: one random case's start from rest was
 #: halved to 4 cm, and IPOPT then called the refined problem infeasible (it solves with
 #: 1 or 2 m here, not with 0.5 m); a crawl from rest on a tiny battery needs its first
 #: intervals near a metre for the profile's own bookkeeping (2 m is too coarse there).
 SHORTEST_SPLIT_M = 1.0
+#: IPOPT iteration limit on a refined mesh [-] (the scenario's own limit if lower): from
+#: the previous plan a refined mesh converges in under 100 iterations on the random cases;
+#: one Hermite-Simpson case ran a refined mesh to the default 3,000 (150 s) and failed.
+REFINED_MAX_ITERATIONS = 500
 #: Reserve above the battery floor, as a multiple of the last re-simulated dip below it [-].
 FLOOR_RESERVE_FACTOR = 1.5
 
@@ -391,12 +400,13 @@ def solve_stretch(
     accepted = None
     while True:
         nlp_boundary = replace(boundary, min_energy_j=boundary.min_energy_j + reserve_j)
-        plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, starts, quiet, attempts)
+        limit = scenario.solver.max_iterations if round_index == 0 else min(scenario.solver.max_iterations, REFINED_MAX_ITERATIONS)
+        plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, starts, quiet, attempts, limit)
         if plan is None and round_index > 0:
             # a refined mesh may fail from the previous plan (a local optimum whose
             # pulses the finer mesh cannot follow): the first guesses, on the new mesh
             fresh = [(name, np.interp(stretch.distance_m, first_mesh, speed)) for name, speed in first_starts]
-            plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, fresh, quiet, attempts)
+            plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, fresh, quiet, attempts, limit)
         if plan is None:
             # a refined mesh that fails to solve leaves the last good plan standing
             plan, run = previous, previous_run
@@ -419,7 +429,9 @@ def solve_stretch(
         converged = max(errors) <= 0.5 * RESIMULATION_TOLERANCE
         if converged:
             break
-        spent = round_index >= refinements or stretch.distance_m.size > max(MAX_NODE_GROWTH * first_nodes, MIN_NODE_CAP)
+        nodes = stretch.distance_m.size
+        cap = MIN_NODE_CAP if accepted is None else ACCEPTED_NODE_CAP
+        spent = round_index >= refinements or nodes > max(MAX_NODE_GROWTH * first_nodes, cap)
         if not spent:
             refined = refine_nodes(
                 plan, run, extra=coarse_power, bookkeeping=method == "trapezoidal", floor_j=boundary.min_energy_j
@@ -586,14 +598,15 @@ def refine_nodes(
     return np.unique(np.concatenate([plan.distance_m, midpoints]))
 
 
-def _solve_on_mesh(model, stretch, boundary, scenario, scales, starts, quiet, attempts):
-    """IPOPT from each first guess in turn; the first plan that converges, with its stats."""
+def _solve_on_mesh(model, stretch, boundary, scenario, scales, starts, quiet, attempts, max_iterations):
+    """IPOPT from each first guess in turn, each stopped at ``max_iterations`` [-]; the
+    first plan that converges, with its stats."""
     method = scenario.solver.transcription
     for name, speed in starts:
         guess = _guess_from_speed(model, stretch, boundary, speed, scales, method)
         problem = transcribe(model, stretch, boundary, scales, method, guess)
         solver = ca.nlpsol(
-            "planner", "ipopt", problem.nlp, _ipopt_options(quiet, scenario.solver.max_iterations, scenario.solver.tolerance)
+            "planner", "ipopt", problem.nlp, _ipopt_options(quiet, max_iterations, scenario.solver.tolerance)
         )
         bounds = dict(problem.bounds)
         bounds["x0"] = problem.pack(guess)
