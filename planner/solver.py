@@ -291,8 +291,10 @@ def dp_guess(model: VehicleModel, stretch, boundary, energy_budget_j: float):
     return result.speed_mps if result.feasible else None
 
 
-def _ipopt_options(quiet: bool, max_iterations: int, tolerance: float) -> dict:
-    return {
+def _ipopt_options(quiet: bool, max_iterations: int, tolerance: float, max_wall_time_s: float | None = None) -> dict:
+    """IPOPT's options; ``max_wall_time_s`` [s] bounds one solve's wall time (none by default)."""
+    limits = {} if max_wall_time_s is None else {"ipopt.max_wall_time": float(max_wall_time_s)}
+    return limits | {
         "ipopt.mu_strategy": "adaptive",
         "ipopt.tol": tolerance,
         "ipopt.acceptable_tol": 1e-6,
@@ -344,6 +346,14 @@ SHORTEST_SPLIT_M = 1.0
 #: the previous plan a refined mesh converges in under 100 iterations on the random cases;
 #: one Hermite-Simpson case ran a refined mesh to the default 3,000 (150 s) and failed.
 REFINED_MAX_ITERATIONS = 500
+#: Wall time of one solve on a refined mesh, as a multiple of the first mesh's solve, and
+#: at least REFINED_MIN_WALL_TIME_S [s]: a crawling random case's refined start was 1e4
+#: infeasible, and IPOPT, regularising hard, spent 8 min on 500 iterations three times
+#: over (first mesh 1 s, the refined rounds before it 4-19 s).  A refined solve is an
+#: improvement only (the previous plan stands when it fails), so a bound on its wall time
+#: costs no plan; it does make the rare case at that bound depend on the machine's speed.
+REFINED_WALL_TIME_FACTOR = 20.0
+REFINED_MIN_WALL_TIME_S = 30.0
 #: Reserve above the battery floor, as a multiple of the last re-simulated dip below it [-].
 FLOOR_RESERVE_FACTOR = 1.5
 
@@ -395,18 +405,28 @@ def solve_stretch(
     # nodes kept that far above the floor.
     reserve_j = 0.0
     round_index = 0
+    first_solve_s = 0.0  # wall time of the first mesh's solve [s]
     # The latest plan within the check's tolerance: on rough roads a finer mesh may find
     # another local optimum whose errors are larger (their sign alternates between rounds).
     accepted = None
     while True:
         nlp_boundary = replace(boundary, min_energy_j=boundary.min_energy_j + reserve_j)
-        limit = scenario.solver.max_iterations if round_index == 0 else min(scenario.solver.max_iterations, REFINED_MAX_ITERATIONS)
-        plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, starts, quiet, attempts, limit)
+        if round_index == 0:
+            limits = (scenario.solver.max_iterations, None)
+            solve_clock = _time.perf_counter()
+        else:
+            limits = (
+                min(scenario.solver.max_iterations, REFINED_MAX_ITERATIONS),
+                max(REFINED_MIN_WALL_TIME_S, REFINED_WALL_TIME_FACTOR * first_solve_s),
+            )
+        plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, starts, quiet, attempts, *limits)
+        if round_index == 0:
+            first_solve_s = _time.perf_counter() - solve_clock
         if plan is None and round_index > 0:
             # a refined mesh may fail from the previous plan (a local optimum whose
             # pulses the finer mesh cannot follow): the first guesses, on the new mesh
             fresh = [(name, np.interp(stretch.distance_m, first_mesh, speed)) for name, speed in first_starts]
-            plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, fresh, quiet, attempts, limit)
+            plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, fresh, quiet, attempts, *limits)
         if plan is None:
             # a refined mesh that fails to solve leaves the last good plan standing
             plan, run = previous, previous_run
@@ -598,15 +618,15 @@ def refine_nodes(
     return np.unique(np.concatenate([plan.distance_m, midpoints]))
 
 
-def _solve_on_mesh(model, stretch, boundary, scenario, scales, starts, quiet, attempts, max_iterations):
-    """IPOPT from each first guess in turn, each stopped at ``max_iterations`` [-]; the
-    first plan that converges, with its stats."""
+def _solve_on_mesh(model, stretch, boundary, scenario, scales, starts, quiet, attempts, max_iterations, max_wall_time_s=None):
+    """IPOPT from each first guess in turn, each stopped at ``max_iterations`` [-] or
+    ``max_wall_time_s`` [s]; the first plan that converges, with its stats."""
     method = scenario.solver.transcription
     for name, speed in starts:
         guess = _guess_from_speed(model, stretch, boundary, speed, scales, method)
         problem = transcribe(model, stretch, boundary, scales, method, guess)
         solver = ca.nlpsol(
-            "planner", "ipopt", problem.nlp, _ipopt_options(quiet, max_iterations, scenario.solver.tolerance)
+            "planner", "ipopt", problem.nlp, _ipopt_options(quiet, max_iterations, scenario.solver.tolerance, max_wall_time_s)
         )
         bounds = dict(problem.bounds)
         bounds["x0"] = problem.pack(guess)
@@ -632,6 +652,7 @@ _STATUS_WORDS = {
     "Restoration_Failed": "lost feasibility and could not regain it",
     "Error_In_Step_Computation": "numerical trouble in a step",
     "Maximum_CpuTime_Exceeded": "stopped at the time limit",
+    "Maximum_WallTime_Exceeded": "stopped at the time limit",
     "Invalid_Number_Detected": "a non-finite number appeared",
 }
 
