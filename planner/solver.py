@@ -396,7 +396,7 @@ def solve_stretch(
     attempts, iterations = [], 0
     plan = None
     refinements = MAX_REFINEMENTS if refinements is None else refinements
-    first_nodes = stretch.distance_m.size
+    first_nodes = largest_nodes = stretch.distance_m.size
     first_mesh, first_starts = stretch.distance_m, list(starts)
     previous = previous_run = run = None
     # Energy held back above the floor [J]: when the refinement is spent and the
@@ -469,6 +469,7 @@ def solve_stretch(
             break
         round_index += 1
         stretch = sample_stretch(route, refined, scenario.race.max_speed_kph)
+        largest_nodes = max(largest_nodes, stretch.distance_m.size)
         starts = [("previous mesh", np.interp(refined, plan.distance_m, plan.speed_mps))]
     if plan is not None and accepted is not None and accepted[0] is not plan:
         final_errors = _deviation(plan, run)[:2] + (_floor_dip(plan, run, boundary),)
@@ -490,7 +491,14 @@ def solve_stretch(
             "attempts": attempts,
         }
     )
-    verify_plan(model, plan, boundary, scenario, route, accuracy=refinements > 0, run=run)
+    try:
+        verify_plan(model, plan, boundary, scenario, route, accuracy=refinements > 0, run=run)
+    except SolverFailure as failure:
+        # what was tried, for the team: the rounds, the mesh sizes and how the last ended
+        raise SolverFailure(
+            f"{failure} Tried {len(attempts)} solves over {round_index + 1} meshes of {first_nodes} to "
+            f"{largest_nodes} nodes; the last: {attempts[-1]}."
+        ) from None
     return plan
 
 

@@ -420,3 +420,19 @@ def test_the_refinement_stops_splitting_at_a_shortest_interval():
     plan = solve(scenario, route, SolveOptions(quiet=True))
     assert_consistent(plan, scenario, route)
     assert np.min(np.diff(plan.distance_m)) >= 0.5 * solver_module.SHORTEST_SPLIT_M - 1e-9
+
+
+def test_refined_solves_stopped_by_their_time_bound_end_in_a_clear_failure(monkeypatch):
+    # Benchmark case 184: its first mesh is several per cent off in time and needs the
+    # refinement.  With the refined solves' wall-time bound at 1 ms every refined solve
+    # stops at once; the first mesh's plan then fails the check, and the failure says so,
+    # with what was tried, instead of handing over the coarse plan.
+    monkeypatch.setattr(solver_module, "REFINED_MIN_WALL_TIME_S", 1e-3)
+    monkeypatch.setattr(solver_module, "REFINED_WALL_TIME_FACTOR", 0.0)
+    scenario, route = benchmark_case(184)
+    with pytest.raises(SolverFailure) as caught:
+        solve(scenario, route, SolveOptions(quiet=True))
+    message = str(caught.value)
+    assert "failed its independent check" in message
+    assert "stopped at the time limit" in message
+    assert "Tried " in message and "\n" not in message
