@@ -496,8 +496,8 @@ def solve_stretch(
     except SolverFailure as failure:
         # what was tried, for the team: the rounds, the mesh sizes and how the last ended
         raise SolverFailure(
-            f"{failure} Tried {len(attempts)} solves over {round_index + 1} meshes of {first_nodes} to "
-            f"{largest_nodes} nodes; the last: {attempts[-1]}."
+            f"{str(failure).rstrip('.')} (tried: {len(attempts)} solves over {round_index + 1} meshes of "
+            f"{first_nodes} to {largest_nodes} nodes; last attempt, {attempts[-1]})."
         ) from None
     return plan
 
@@ -521,7 +521,7 @@ def solve_stretch_with_fallback(model: VehicleModel, stretch, boundary, scenario
         try:
             plan = solve_stretch(model, stretch, boundary, trapezoidal, route, **options)
         except SolverFailure as second:
-            raise SolverFailure(f"Hermite-Simpson: {failure} The trapezoidal rule, tried next: {second}") from second
+            raise SolverFailure(f"Hermite-Simpson: {str(failure).rstrip('.')}; the trapezoidal rule, tried next: {second}") from second
         plan.summary_extra["transcription_fallback"] = f"Hermite-Simpson failed ({failure}); solved by the trapezoidal rule"
         return plan
 

@@ -435,4 +435,5 @@ def test_refined_solves_stopped_by_their_time_bound_end_in_a_clear_failure(monke
     message = str(caught.value)
     assert "failed its independent check" in message
     assert "stopped at the time limit" in message
-    assert "Tried " in message and "\n" not in message
+    assert "(tried: " in message and "\n" not in message
+    assert message.count(". ") == 0, "one sentence (INTERFACE.md, exit code 1)"
