@@ -343,13 +343,14 @@ ACCEPTED_NODE_CAP = 800
 #: intervals near a metre for the profile's own bookkeeping (2 m is too coarse there).
 SHORTEST_SPLIT_M = 1.0
 #: IPOPT iteration limit on a refined mesh [-] (the scenario's own limit if lower): from
-#: the previous plan a refined mesh converges in under 100 iterations on the random cases;
-#: one Hermite-Simpson case ran a refined mesh to the default 3,000 (150 s) and failed.
+#: the previous plan a refined mesh converged in 30-250 iterations on the random cases
+#: looked at; one Hermite-Simpson case ran a refined mesh to the default 3,000 (150 s)
+#: from each of three starts and failed.
 REFINED_MAX_ITERATIONS = 500
 #: Wall time of one solve on a refined mesh, as a multiple of the first mesh's solve, and
 #: at least REFINED_MIN_WALL_TIME_S [s]: a crawling random case's refined start was 1e4
-#: infeasible, and IPOPT, regularising hard, spent 8 min on 500 iterations three times
-#: over (first mesh 1 s, the refined rounds before it 4-19 s).  A refined solve is an
+#: infeasible, and IPOPT, regularising hard, took about a second an iteration, with up to
+#: 500 iterations from each of three starts (first mesh 1 s, the rounds before 4-19 s).  A refined solve is an
 #: improvement only (the previous plan stands when it fails), so a bound on its wall time
 #: costs no plan; it does make the rare case at that bound depend on the machine's speed.
 REFINED_WALL_TIME_FACTOR = 20.0
@@ -397,6 +398,7 @@ def solve_stretch(
     plan = None
     refinements = MAX_REFINEMENTS if refinements is None else refinements
     first_nodes = largest_nodes = stretch.distance_m.size
+    meshes = 1  # meshes solved on [-]
     first_mesh, first_starts = stretch.distance_m, list(starts)
     previous = previous_run = run = None
     # Energy held back above the floor [J]: when the refinement is spent and the
@@ -411,16 +413,14 @@ def solve_stretch(
     accepted = None
     while True:
         nlp_boundary = replace(boundary, min_energy_j=boundary.min_energy_j + reserve_j)
-        if round_index == 0:
-            limits = (scenario.solver.max_iterations, None)
-            solve_clock = _time.perf_counter()
-        else:
-            limits = (
-                min(scenario.solver.max_iterations, REFINED_MAX_ITERATIONS),
-                max(REFINED_MIN_WALL_TIME_S, REFINED_WALL_TIME_FACTOR * first_solve_s),
-            )
+        refined_mesh = round_index > 0
+        limits = (scenario.solver.max_iterations, None) if not refined_mesh else (
+            min(scenario.solver.max_iterations, REFINED_MAX_ITERATIONS),
+            max(REFINED_MIN_WALL_TIME_S, REFINED_WALL_TIME_FACTOR * first_solve_s),
+        )
+        solve_clock = _time.perf_counter()
         plan, stats = _solve_on_mesh(model, stretch, nlp_boundary, scenario, scales, starts, quiet, attempts, *limits)
-        if round_index == 0:
+        if not refined_mesh:
             first_solve_s = _time.perf_counter() - solve_clock
         if plan is None and round_index > 0:
             # a refined mesh may fail from the previous plan (a local optimum whose
@@ -469,7 +469,7 @@ def solve_stretch(
             break
         round_index += 1
         stretch = sample_stretch(route, refined, scenario.race.max_speed_kph)
-        largest_nodes = max(largest_nodes, stretch.distance_m.size)
+        largest_nodes, meshes = max(largest_nodes, stretch.distance_m.size), meshes + 1
         starts = [("previous mesh", np.interp(refined, plan.distance_m, plan.speed_mps))]
     if plan is not None and accepted is not None and accepted[0] is not plan:
         final_errors = _deviation(plan, run)[:2] + (_floor_dip(plan, run, boundary),)
@@ -496,7 +496,7 @@ def solve_stretch(
     except SolverFailure as failure:
         # what was tried, for the team: the rounds, the mesh sizes and how the last ended
         raise SolverFailure(
-            f"{str(failure).rstrip('.')} (tried: {len(attempts)} solves over {round_index + 1} meshes of "
+            f"{str(failure).rstrip('.')} (tried: {len(attempts)} solves over {meshes} meshes of "
             f"{first_nodes} to {largest_nodes} nodes; last attempt, {attempts[-1]})."
         ) from None
     return plan
