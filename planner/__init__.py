@@ -7,30 +7,32 @@ Three lines from a scenario to a plan::
     planner.plot_plan(plan)
 
 The physics of the chapter (:mod:`planner.physics`) serves floats, numpy arrays and
-CasADi symbols; the problem (:mod:`planner.problem`) is transcribed by direct
-collocation over distance (:mod:`planner.transcription`) and solved by IPOPT
-(:mod:`planner.solver`); every plan is checked by an independent re-simulation
-(:mod:`planner.resimulate`).
+CasADi symbols; a race is phases joined by links, transcribed by direct collocation over
+distance and solved by IPOPT in the one optimal-control core (:mod:`planner.ocp`); every
+plan is checked by an independent re-simulation (:mod:`planner.resimulate`).
+:class:`Race` is the notebook-first way in.
 """
 
+from . import api
+from .api import Race
 from .errors import InfeasibleError, InputError, PlannerError, SolverFailure
+from .ocp.drive import SolveOptions
 from .plan import Plan
+from .plot import plan_figure
+from .route import Route
 from .scenario import Scenario, load_scenario, scenario_from_dict
-
-from . import solver as _solver_module
 
 __version__ = "0.1.0"
 
 
 def solve(scenario, route=None, **options):
-    """The minimum-time plan of a scenario (see :func:`planner.solver.solve`)."""
-    return _solver_module.solve(scenario, route, _solver_module.SolveOptions(**options))
+    """The minimum-time plan of a scenario (see :func:`planner.api.solve` and
+    :class:`planner.SolveOptions` for the options)."""
+    return api.solve(scenario, route, SolveOptions(**options))
 
 
 def plot_plan(plan, path=None):
     """The plan figure (see :func:`planner.plot.plan_figure`); saved to ``path`` if given."""
-    from .plot import plan_figure
-
     figure = plan_figure(plan)
     if path is not None:
         figure.savefig(path, dpi=120)
@@ -38,6 +40,9 @@ def plot_plan(plan, path=None):
 
 
 __all__ = [
+    "Race",
+    "Route",
+    "SolveOptions",
     "InfeasibleError",
     "InputError",
     "Plan",

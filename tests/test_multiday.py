@@ -12,12 +12,19 @@ import csv
 import datetime as dt
 import json
 import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from helpers import reintegrate
-from planner import multiday
+from planner import Race
+from planner.api import first_cruise
+from planner.ocp.phases import RaceClock
 from planner.errors import InputError
 from planner.plan import J_PER_WH
 from planner.route import Route
@@ -115,7 +122,7 @@ def reintegrated_deviation(plan, scenario, route) -> tuple[float, float]:
 # --------------------------------------------------------------------------------------
 def test_window_is_on_the_clock_of_the_start_offset():
     race = scenario_from_dict({"route": {"builtin": "flat_track"}, "race": {"start": "2023-10-22T08:30:00+09:30", "driving_window": WINDOW}}).race
-    clock = multiday.RaceClock.from_race(race)
+    clock = RaceClock.from_race(race)
     assert clock.first_day == 0
     assert clock.departure_s(0) == 0.0  # the start is inside the window
     assert clock.close_s(0) == 8.5 * 3600.0
@@ -123,7 +130,7 @@ def test_window_is_on_the_clock_of_the_start_offset():
     assert clock.close_s(3) == 3 * 86400.0 + 8.5 * 3600.0
     assert clock.iso(clock.open_s(2)) == "2023-10-24T08:00:00+09:30"
     late = scenario_from_dict({"route": {"builtin": "flat_track"}, "race": {"start": "2023-10-22T18:00:00+09:30", "driving_window": WINDOW}}).race
-    late_clock = multiday.RaceClock.from_race(late)
+    late_clock = RaceClock.from_race(late)
     assert late_clock.first_day == 1 and late_clock.departure_s(1) == 14 * 3600.0
 
 
@@ -224,10 +231,10 @@ def near_stop():
     optimum (which coasts into the checks instead of paying for speed) can reach it."""
     route, sun = flat_route(), the_sun()
     far = CHECKS + [{"distance_km": 690, "minutes": 30, "name": "Here"}]
-    cruise = multiday.first_cruise(race_scenario(far), route, solar_model=sun)
+    cruise = first_cruise(race_scenario(far), route, solar_model=sun)
     here_km = (cruise.night_m[0] + 500.0) / 1000.0
     scenario = race_scenario(CHECKS + [{"distance_km": here_km, "minutes": 30, "name": "Here"}])
-    guess = multiday.first_cruise(scenario, route, solar_model=sun)
+    guess = first_cruise(scenario, route, solar_model=sun)
     plan = solve(scenario, route, SolveOptions(), solar_model=sun)
     return scenario, route, sun, guess, plan
 
@@ -311,7 +318,7 @@ def test_world_solar_challenge_in_days():
     assert summary["resimulation"]["resimulation_energy_error"] <= 1e-3
     # every control stop, in order, for its 30 minutes, at rest at its distance
     assert [s["name"] for s in stops] == [s.name for s in scenario.race.control_stops]
-    clock = multiday.RaceClock.from_race(scenario.race)
+    clock = RaceClock.from_race(scenario.race)
     for stop in stops:
         at = np.flatnonzero(np.abs(plan.distance_m - stop["distance_m"]) < 1e-6)
         assert at.size == 2 and np.all(plan.speed_mps[at] == 0.0), stop["name"]
@@ -330,3 +337,129 @@ def test_world_solar_challenge_in_days():
     assert all(d["start_clock"].endswith("T08:00:00+09:30") for d in days[1:])
     hours = plan.clock_local_h
     assert np.all((hours >= 8.0 - 1e-6) & (hours <= 17.0 + 1e-6))
+
+
+# --------------------------------------------------------------------------------------
+# (4) Defects of the first multi-day solver, each mended in the one core
+# --------------------------------------------------------------------------------------
+FLAT_TRACK = Path(__file__).resolve().parents[1] / "routes" / "flat_track.toml"
+
+
+@pytest.mark.parametrize("initial_soc", [1.0, 0.3])
+def test_a_stop_takes_all_the_charge_the_array_gives_unless_the_battery_fills(initial_soc):
+    # The first solver's link row E+ <= E- + Q had no lower bound: where charge was worth
+    # nothing the plan threw some away (-152.8 Wh of 300 Wh at this stop).  A stop must
+    # take what the array gives, or less only where the battery is full.
+    stop = [{"distance_km": 10, "minutes": 30, "name": "Mid"}]
+    scenario = load_scenario(
+        FLAT_TRACK, {"race.max_speed_kph": 60, "race.control_stops": stop, "battery.initial_soc": initial_soc}
+    )
+    plan = solve(scenario, options=SolveOptions())
+    (entry,) = plan.summary()["stops"]
+    at = np.flatnonzero(np.abs(plan.distance_m - 10_000.0) < 1e-6)
+    before, after = plan.energy_j[at]
+    assert after - before == pytest.approx(entry["charge_wh"] * J_PER_WH, abs=1e-9)
+    assert entry["charge_wh"] >= 0.0
+    full = scenario.battery.max_soc * scenario.battery.capacity_j
+    if before + entry["charge_available_wh"] * J_PER_WH <= full:
+        assert entry["charge_wh"] == pytest.approx(entry["charge_available_wh"], rel=1e-6), "all of it, with room"
+    else:
+        assert after == pytest.approx(full, rel=1e-9), "a full battery takes what fits"
+    time_error, energy_error = reintegrated_deviation(plan, scenario, Route.from_arrays([0.0, 20_000.0], [100.0, 100.0]))
+    assert time_error <= 1e-3 and energy_error <= 1e-3
+
+
+def hilly_route(length_m: float = 160_000.0) -> Route:
+    """Rolling hills, 30 m high every 9 km and 8 m every 3 km."""
+    s = np.linspace(0.0, length_m, 1601)
+    z = 300.0 + 30.0 * np.sin(2 * np.pi * s / 9000.0) + 8.0 * np.sin(2 * np.pi * s / 3000.0 + 1.0)
+    return Route.from_arrays(s, z, name="hills")
+
+
+@pytest.fixture(scope="module")
+def hilly_two_days():
+    """A hilly race in two days of the kind the first multi-day solver handed over 0.11 %
+    off in energy (it had no refinement): short windows, a control stop, max_soc 0.9, a
+    least speed."""
+    scenario = scenario_from_dict(
+        {
+            "route": {"builtin": "flat_track", "step_m": 2000.0},
+            "car": {"mass_kg": 300.0, "drag_area_m2": 0.11, "mu1": 0.004, "drive_efficiency": 0.92,
+                    "regen_efficiency": 0.8, "max_regen_force_n": 300.0, "max_drive_power_w": 5000.0},
+            "battery": {"capacity_wh": 3000.0, "initial_soc": 0.9, "max_soc": 0.9, "min_soc": 0.05, "final_soc": 0.05},
+            "solar": {"model": "constant", "power_w": 900.0},
+            "race": {
+                "start": START,
+                "driving_window": ["09:00", "11:30"],
+                "max_speed_kph": 65.0,
+                "min_speed_kph": 30.0,
+                "control_stops": [{"distance_km": 60.0, "minutes": 30, "name": "Check"}],
+            },
+        }
+    )
+    route = hilly_route()
+    sun = DaylightSun(900.0, dt.datetime.fromisoformat(START))
+    plan = solve(scenario, route, SolveOptions(), solar_model=sun)
+    return scenario, route, plan
+
+
+def test_hilly_two_day_race_with_a_stop_passes_its_check(hilly_two_days):
+    scenario, route, plan = hilly_two_days
+    summary = plan.summary()
+    assert len(summary["days"]) >= 2 and [s["name"] for s in summary["stops"]] == ["Check"]
+    time_error, energy_error = reintegrated_deviation(plan, scenario, route)
+    assert time_error <= 1e-3 and energy_error <= 1e-3
+
+
+def test_max_soc_below_one_holds_in_the_profile_and_its_resimulation(hilly_two_days):
+    # The first solver re-simulated without the ceiling and built its plans with the full
+    # capacity as the ceiling: a battery with max_soc = 0.9 could show 0.93 after a night.
+    scenario, route, plan = hilly_two_days
+    ceiling = scenario.battery.max_soc
+    assert np.max(plan.soc) <= ceiling + 1e-9
+    check = Race(scenario, route).resimulate(plan)
+    for run in check.runs:
+        assert np.max(run.energy_j) / scenario.battery.capacity_j <= ceiling + 1e-9
+    # the night's charge fills the battery: the ceiling is met, not just never passed
+    assert np.max(plan.soc) >= ceiling - 1e-6
+
+
+def test_the_least_speed_holds_on_a_multiday_plan_away_from_starts_and_stops(hilly_two_days):
+    scenario, route, plan = hilly_two_days
+    least = scenario.race.min_speed_kph / 3.6
+    for part in phases_of(plan):
+        s, v = plan.distance_m[part], plan.speed_mps[part]
+        away = (s - s[0] > 2000.0) & (s[-1] - s > 2000.0)
+        assert away.sum() > 10
+        assert np.min(v[away]) >= least - 1e-6
+        assert np.min(v[1:-1]) < least, "the ramps into and out of the events are left free"
+
+
+def test_ctrl_c_during_a_multiday_solve_stops_at_once_and_writes_nothing(tmp_path):
+    # The first solver reported an interrupt inside IPOPT as a failed solve ("nonipopt
+    # exception thrown") and a one-stretch solve went on to its next start for a minute.
+    out = tmp_path / "out"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "planner", "solve", str(FLAT_TRACK.parent / "wsc.toml"), "--out", str(out), "--quiet", "--no-plot"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    time.sleep(6.0)  # past the sun's tables and the cruise: inside the guesses or IPOPT
+    sent = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    waited = time.monotonic() - sent
+    assert process.returncode == 1
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    assert waited < 5.0, f"took {waited:.1f} s to stop"
+    assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.slow
+def test_world_solar_challenge_by_hermite_simpson():
+    scenario = load_scenario(FLAT_TRACK.parent / "wsc.toml", {"solver.transcription": "hermite-simpson", "route.step_m": 4000})
+    plan = solve(scenario, options=SolveOptions())
+    summary = plan.summary()
+    assert summary["transcription"] == "hermite-simpson" and "transcription_fallback" not in summary
+    assert summary["resimulation"]["resimulation_time_error"] <= 1e-3
+    assert summary["resimulation"]["resimulation_energy_error"] <= 1e-3
+    assert len(summary["stops"]) == 9

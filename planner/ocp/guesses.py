@@ -1,0 +1,418 @@
+"""First guesses of a race: cruises, the dynamic-programming optimum, and phase profiles.
+
+A one-stretch race is first driven at the fastest cruise whose battery meets its budget
+(bisection on the cruise speed, each cruise driven through the re-simulator), and, where
+it applies (constant sun, calm air), from the dynamic-programming optimum.  A race in
+days is first simulated event by event at one cruise speed (:func:`fastest_cruise`),
+which gives the order of its events and where each day ends.  Either way a guess is
+turned into node values phase by phase (:func:`guess_phases`), chained across the
+links.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .. import physics
+from ..dp import dp_minimum_time
+from ..errors import InfeasibleError
+from ..guess import boundary_ramps, limited_profile, speed_envelope
+from ..plan import J_PER_WH
+from ..problem import CREEP_SPEED, KPH, VehicleModel
+from ..resimulate import resimulate
+from ..solar import ConstantSolar
+from .phases import MIN_PHASE_M, Event, RaceContext, link_charge, link_time, phase_boundary, position
+
+#: Most days a race may take [-].
+MAX_DAYS = 40
+
+
+@dataclass
+class Start:
+    """A first guess of the node speeds.
+
+    Attributes
+    ----------
+    name : what it is ("cruise", "dynamic programming", "previous mesh")
+    speed_at : callable node distances [m] -> speeds [m s^-1]
+    shaped : True: held under the car's speed envelope and joined to fixed start and
+        finish speeds by ramps; False: taken as it is (a previous plan)
+    """
+
+    name: str
+    speed_at: Callable
+    shaped: bool = True
+
+
+@dataclass
+class PhaseGuess:
+    """One phase's first guess: node distances [m] and physical values by name."""
+
+    nodes_m: np.ndarray
+    values: dict
+
+
+def heading_interpolator(distance_m, heading_deg):
+    """Heading [deg] between nodes, interpolated on the circle (through north, not south)."""
+    radians = np.radians(heading_deg)
+    east, north = np.sin(radians), np.cos(radians)
+
+    def heading_at(s):
+        return np.degrees(np.arctan2(np.interp(s, distance_m, east), np.interp(s, distance_m, north))) % 360.0
+
+    return heading_at
+
+
+def drive_stretch(model: VehicleModel, stretch, boundary, speed, substeps: int = 1, ceiling: bool = True):
+    """Re-simulate node speeds over a stretch from its start state (guesses and scans).
+
+    With ``ceiling`` a full battery spills the array's surplus, as the car's would;
+    without it the battery banks everything (a guess's bookkeeping, not a car)."""
+    return resimulate(
+        model,
+        stretch.distance_m,
+        speed,
+        grade_rad_at=lambda s: np.interp(s, stretch.distance_m, stretch.grade_rad),
+        heading_deg_at=None if stretch.heading_deg is None else heading_interpolator(stretch.distance_m, stretch.heading_deg),
+        start_time_s=boundary.start_time_s,
+        initial_energy_j=boundary.initial_energy_j,
+        max_energy_j=boundary.max_energy_j if ceiling else None,
+        substeps=substeps,
+    )
+
+
+def guess_phase(ctx: RaceContext, phase, index: int, count: int, s0: float, s1: float, time_s: float, energy_j: float, start: Start, transcription):
+    """One phase driven at the start's speeds: (node distances [m], values)."""
+    nodes = s0 + phase.tau * max(s1 - s0, MIN_PHASE_M)
+    stretch = ctx.stretch(nodes)
+    boundary = phase_boundary(ctx, index, count, time_s, energy_j)
+    wished = np.asarray(start.speed_at(nodes), dtype=float)
+    if start.shaped:
+        envelope = speed_envelope(ctx.model, stretch, boundary)
+        speed = limited_profile(envelope, np.maximum(wished, CREEP_SPEED), boundary, boundary_ramps(ctx.model, stretch, boundary))
+    else:
+        speed = wished
+    # without the ceiling, as the spill zone is chosen from where this battery would
+    # overfill (with it, the WSC survey took 252 IPOPT iterations instead of 30)
+    run = drive_stretch(ctx.model, stretch, boundary, speed, substeps=1, ceiling=False)
+    clock = run.time_s[run.node_index]
+    values = {"speed": speed, "time": clock, "energy": np.clip(run.energy_j[run.node_index], ctx.min_energy_j, ctx.max_energy_j)}
+    values.update(transcription.control_guess(ctx.model, stretch, speed, clock))
+    return nodes, values
+
+
+def guess_phases(ctx: RaceContext, phases, nights: dict, start: Start, transcription) -> list[PhaseGuess]:
+    """Per-phase guesses from a start, chained across the links.
+
+    A day's end is moved (in ``nights``, in place) to where the guess's clock reaches the
+    window's end, so the guess meets its clock.
+    """
+    guesses = []
+    time, energy = ctx.clock.departure_s(ctx.clock.first_day), ctx.initial_energy_j
+    for index, phase in enumerate(phases):
+        s0, s1 = position(ctx, phase.start, nights), position(ctx, phase.end, nights)
+        close = ctx.clock.close_s(phase.day)
+        for _ in range(4):
+            nodes, values = guess_phase(ctx, phase, index, len(phases), s0, s1, time, energy, start, transcription)
+            took = float(values["time"][-1]) - time
+            if phase.end.kind != "night" or abs(float(values["time"][-1]) - close) < 1.0 or took <= 0.0:
+                break
+            low, high = ctx.charges.night_range(phase.end.day, default=(0.0, ctx.length_m))
+            s1 = float(np.clip(s0 + (s1 - s0) * (close - time) / took, max(s0 + MIN_PHASE_M, low), high))
+            nights[phase.end.day] = s1
+        if math.isfinite(close):
+            values["time"] = np.minimum(values["time"], close)
+        guesses.append(PhaseGuess(nodes, values))
+        arrival = float(values["time"][-1])
+        if phase.end.kind == "night_at_stop":
+            duration = ctx.stops[phase.end.stop].duration_s
+            arrival = min(max(arrival, close - duration), close)
+        if phase.end.kind != "finish":
+            charge = float(link_charge(ctx, phase.end, arrival, s1, guessing=True))
+            time = float(link_time(ctx, phase.end, arrival))
+            energy = min(float(values["energy"][-1]) + charge, ctx.max_energy_j)
+    return guesses
+
+
+# ---- one stretch ----------------------------------------------------------------------
+def check_climbable(model: VehicleModel, stretch, min_speed_mps: float = 0.0) -> None:
+    """Raise InfeasibleError when a grade needs more force than the motor has at creeping
+    speed (or, with a least speed, at that speed)."""
+    car = model.car
+    for speed, what in ((1.0, "at creeping speed"), (min_speed_mps, f"at race.min_speed_kph = {min_speed_mps * 3.6:g} km/h")):
+        if speed <= 0.0:
+            continue
+        needed = model.resisting_force(np.full(stretch.distance_m.size, speed), stretch.grade_rad, stretch.distance_m)
+        available = min(car.max_drive_force_n, car.max_drive_power_w / speed)
+        worst = int(np.argmax(needed))
+        if needed[worst] > available:
+            raise InfeasibleError(
+                f"the grade of {np.tan(stretch.grade_rad[worst]) * 100:.1f} % at {stretch.distance_m[worst] / 1000:.2f} km "
+                f"needs {needed[worst]:.0f} N at the wheel {what} but the motor gives at most {available:.0f} N "
+                f"({needed[worst] - available:.0f} N short)."
+            )
+
+
+def typical_speed(stretch) -> float:
+    """The speed the variables are scaled by [m s^-1]: 60 % of the median limit, 5-30 m/s."""
+    return float(np.clip(np.median(np.minimum(stretch.speed_limit_mps, 40.0)) * 0.6, 5.0, 30.0))
+
+
+def cruise_guess(model: VehicleModel, stretch, boundary, energy_budget_j: float):
+    """A cruise-speed first guess whose battery energy just meets the budget.
+
+    The guess is the fastest cruise that would finish were the battery as large as it
+    needs to be (a full battery's surplus banked); whether the race can be finished is
+    judged with the battery's ceiling and floor, by any cruise.
+
+    Returns
+    -------
+    node speeds [m s^-1], the re-simulation of that profile (battery with its ceiling),
+    and whether that cruise finishes within the battery's limits
+    """
+    limit = float(np.max(stretch.speed_limit_mps))
+    envelope = speed_envelope(model, stretch, boundary)
+    ramps = boundary_ramps(model, stretch, boundary)
+
+    def drive(cruise, ceiling):
+        speed = limited_profile(envelope, cruise, boundary, ramps)
+        return speed, drive_stretch(model, stretch, boundary, speed, substeps=2, ceiling=ceiling)
+
+    def finishes(run):
+        return boundary.initial_energy_j - run.final_energy_j <= energy_budget_j and np.min(run.energy_j) >= boundary.min_energy_j
+
+    def fastest(ceiling):
+        low, high = 1.0, limit
+        speed, run = drive(high, ceiling)
+        if finishes(run):
+            return speed, run, True
+        best = drive(low, ceiling)
+        found = finishes(best[1])
+        for _ in range(40):
+            middle = 0.5 * (low + high)
+            candidate = drive(middle, ceiling)
+            if finishes(candidate[1]):
+                low, best, found = middle, candidate, True
+            else:
+                high = middle
+            if high - low < 1e-2:
+                break
+        return best[0], best[1], found
+
+    # The guess: the cruise that meets the budget with the battery banking all it is
+    # offered (where the ceiling binds, the capped bisection settles on a slower cruise,
+    # and a clear-sky day on a small battery finds none at all).  The verdict: whether
+    # any cruise finishes with the ceiling.
+    speed, _, _ = fastest(ceiling=False)
+    run = drive_stretch(model, stretch, boundary, speed, substeps=2)
+    found = finishes(run) or fastest(ceiling=True)[2]
+    return speed, run, found
+
+
+def minimum_cruise_energy(model: VehicleModel, stretch, boundary) -> float:
+    """Least energy [J] any cruise speed needs to finish (scan over cruise speeds)."""
+    limit = float(np.max(stretch.speed_limit_mps))
+    envelope = speed_envelope(model, stretch, boundary)
+    ramps = boundary_ramps(model, stretch, boundary)
+    needs = []
+    for cruise in np.linspace(1.0, limit, 40):
+        speed = limited_profile(envelope, cruise, boundary, ramps)
+        run = drive_stretch(model, stretch, boundary, speed, substeps=1)
+        needs.append(boundary.initial_energy_j - run.final_energy_j)
+    return float(np.min(needs))
+
+
+def dp_guess(model: VehicleModel, stretch, boundary, energy_budget_j: float):
+    """Node speeds [m s^-1] of the dynamic-programming optimum, or None where it does not apply."""
+    if not isinstance(model.solar_model, ConstantSolar) or not model.calm:
+        return None
+    car = model.car
+    result = dp_minimum_time(
+        stretch.distance_m,
+        stretch.grade_rad,
+        stretch.speed_limit_mps,
+        mass_kg=car.mass_kg,
+        effective_mass_kg=model.effective_mass,
+        drag_area_m2=car.drag_area_m2,
+        lift_area_m2=car.lift_area_m2,
+        mu1=car.mu1,
+        mu2_s_per_m=car.mu2_s_per_m,
+        density_kg_m3=model.density,
+        drive_efficiency=car.drive_efficiency,
+        regen_efficiency=car.regen_efficiency,
+        max_drive_power_w=car.max_drive_power_w,
+        max_drive_force_n=car.max_drive_force_n,
+        max_regen_force_n=car.max_regen_force_n if car.regen_efficiency > 0 else 0.0,
+        max_brake_force_n=car.max_brake_force_n,
+        aux_power_w=car.aux_power_w,
+        solar_power_w=float(model.solar_model.power_w(0.0, 0.0)),
+        energy_budget_j=energy_budget_j,
+        initial_speed_mps=boundary.initial_speed_mps,
+        final_speed=boundary.final_speed,
+        speed_step_mps=0.5,
+        max_speed_mps=float(np.max(stretch.speed_limit_mps)),
+    )
+    return result.speed_mps if result.feasible else None
+
+
+# ---- a race in days: one cruise, event by event ------------------------------------------
+@dataclass
+class CruiseRun:
+    """A constant-speed race simulated event by event.
+
+    Attributes
+    ----------
+    speed_mps : the cruise speed [m s^-1]
+    ordering : the events met, in order
+    night_m : where each day ended, by calendar day [m]
+    lowest_margin_j : least battery energy above the floor anywhere, and the final energy
+        above its floor (the smaller) [J]; negative when the battery runs short
+    finish_s : arrival at the finish [s], inf when the race took too many days
+    """
+
+    speed_mps: float
+    ordering: tuple
+    night_m: dict
+    lowest_margin_j: float
+    finish_s: float
+
+
+class _CruiseTrack:
+    """The route cut into cells for the cruise simulation, with cumulative time and traction energy."""
+
+    def __init__(self, ctx: RaceContext, cruise_mps: float):
+        route, model = ctx.route, ctx.model
+        cells = max(8, int(math.ceil(ctx.length_m / ctx.step_m)))
+        points = [np.linspace(0.0, ctx.length_m, cells + 1), [s.distance_m for s in ctx.stops], route.speed_limit_changes()]
+        grid = np.unique(np.concatenate([np.asarray(p, dtype=float) for p in points]))
+        middle = 0.5 * (grid[1:] + grid[:-1])
+        speed = np.maximum(np.minimum(cruise_mps, ctx.speed_limits(middle)), CREEP_SPEED)
+        grade = physics.climb_angle(route.mean_grade_between(grid[:-1], grid[1:]))
+        force = model.resisting_force(speed, grade, middle)
+        car = model.car
+        drive = np.maximum(force, 0.0)
+        regen = np.minimum(np.maximum(-force, 0.0), car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
+        ds = np.diff(grid)
+        self.grid = grid
+        self.speed = speed
+        self.time = np.r_[0.0, np.cumsum(ds / speed)]
+        self.traction = np.r_[0.0, np.cumsum(np.asarray(model.traction_energy_rate(drive, regen)) * ds)]
+        self.launch_j = np.asarray(0.5 * model.effective_mass * speed**2 / car.drive_efficiency)
+
+    def time_at(self, s):
+        """Cruise time from the start to distance ``s`` [s], without stops."""
+        return np.interp(s, self.grid, self.time)
+
+    def position_after(self, s0: float, seconds: float) -> float:
+        """Where the cruise is ``seconds`` [s] after leaving ``s0`` [m], without stops [m]."""
+        return float(np.interp(self.time_at(s0) + seconds, self.time, self.grid))
+
+    def launch_energy_j(self, s0: float) -> float:
+        """Kinetic energy drawn to reach cruise from rest at ``s0`` [J]."""
+        index = min(np.searchsorted(self.grid, s0, side="right") - 1, self.speed.size - 1)
+        return float(self.launch_j[max(index, 0)])
+
+    def drive(self, ctx: RaceContext, s0, s1, t0, energy):
+        """Drive from ``s0`` to ``s1`` leaving at ``t0`` with ``energy``: (arrival [s],
+        arrival energy [J], lowest energy on the way [J])."""
+        inner = self.grid[(self.grid > s0) & (self.grid < s1)]
+        s = np.r_[s0, inner, s1]
+        t = t0 + self.time_at(s) - self.time_at(s0)
+        traction = np.interp(s, self.grid, self.traction)
+        sun = np.asarray(ctx.model.solar_model.power_w(s, t), dtype=float) * np.ones_like(s)
+        bus = ctx.model.car.aux_power_w - sun
+        steps = -np.diff(traction) - 0.5 * (bus[1:] + bus[:-1]) * np.diff(t)
+        level = energy - self.launch_energy_j(s0)
+        lowest = level
+        for step in steps:
+            level = min(level + step, ctx.max_energy_j)
+            lowest = min(lowest, level)
+        return float(t[-1]), level, lowest
+
+
+def simulate_cruise(ctx: RaceContext, cruise_mps: float) -> CruiseRun:
+    """Race at one cruise speed (under the limits), stopping where the rules say [m s^-1]."""
+    track = _CruiseTrack(ctx, cruise_mps)
+    clock, charges, stops = ctx.clock, ctx.charges, ctx.stops
+    day = clock.first_day
+    here, time, energy = 0.0, clock.departure_s(day), ctx.initial_energy_j
+    lowest = energy - ctx.min_energy_j
+    ordering, nights = [], {}
+    next_stop = 0
+    while True:
+        close = clock.close_s(day)
+        target = stops[next_stop].distance_m if next_stop < len(stops) else ctx.length_m
+        arrival = time + track.time_at(target) - track.time_at(here)
+        if arrival <= close:
+            time, energy, low = track.drive(ctx, here, target, time, energy)
+            lowest = min(lowest, low - ctx.min_energy_j)
+            here = target
+            if next_stop >= len(stops):
+                lowest = min(lowest, energy - ctx.final_min_energy_j)
+                return CruiseRun(cruise_mps, tuple(ordering), nights, lowest, time)
+            stop = stops[next_stop]
+            if time + stop.duration_s <= close:
+                ordering.append(Event("stop", day, next_stop))
+                energy = min(energy + charges.energy_j(stop.distance_m, time, time + stop.duration_s), ctx.max_energy_j)
+                time += stop.duration_s
+            else:
+                ordering.append(Event("night_at_stop", day, next_stop))
+                energy = min(energy + charges.split_energy_j(next_stop, day, time), ctx.max_energy_j)
+                time = clock.open_s(day + 1) + time + stop.duration_s - close
+                day += 1
+            next_stop += 1
+        else:
+            end = track.position_after(here, close - time)
+            _, energy, low = track.drive(ctx, here, end, time, energy)
+            lowest = min(lowest, low - ctx.min_energy_j)
+            ordering.append(Event("night", day))
+            nights[day] = end
+            energy = min(energy + charges.night_energy_j(day, end), ctx.max_energy_j)
+            here, day = end, day + 1
+            time = clock.open_s(day)
+        if day - clock.first_day >= MAX_DAYS:
+            return CruiseRun(cruise_mps, tuple(ordering), nights, -math.inf, math.inf)
+
+
+def fastest_cruise(ctx: RaceContext) -> CruiseRun:
+    """The fastest cruise whose battery never runs short.
+
+    Speeds from the race maximum down by steps of 20 % until one is feasible, then a
+    bisection between it and the last infeasible one.
+
+    Raises
+    ------
+    InfeasibleError : when no cruise down to a few km/h finishes with the battery above
+        its floor within ``MAX_DAYS`` days
+    """
+    high = float(ctx.scenario.race.max_speed_kph) * KPH
+    best = simulate_cruise(ctx, high)
+    if best.lowest_margin_j >= 0.0:
+        return best
+    low = high
+    for _ in range(16):
+        low *= 0.8
+        best = simulate_cruise(ctx, low)
+        if best.lowest_margin_j >= 0.0:
+            break
+        high = low
+    else:
+        finite = math.isfinite(best.lowest_margin_j)
+        short = f"runs {-best.lowest_margin_j / J_PER_WH:.0f} Wh short" if finite else f"takes more than {MAX_DAYS} days"
+        raise InfeasibleError(
+            f"the battery and the sun cannot finish this race within the driving windows: even a cruise at "
+            f"{low * 3.6:.0f} km/h {short}.",
+            shortfall_wh=-best.lowest_margin_j / J_PER_WH if finite else None,
+        )
+    while high - low > 0.02:
+        middle = 0.5 * (low + high)
+        candidate = simulate_cruise(ctx, middle)
+        if candidate.lowest_margin_j >= 0.0:
+            low, best = middle, candidate
+        else:
+            high = middle
+    return best

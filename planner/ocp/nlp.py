@@ -1,0 +1,226 @@
+"""The one builder: every phase of a race and every link between them as one NLP.
+
+Each phase is added by the race's transcription (:mod:`planner.ocp.transcriptions`) on
+its own nodes: numbers where both its ends are fixed (the route sampled there, gravity
+from each interval's elevation change), symbols ``s0 + tau (s1 - s0)`` where an end is a
+day's end, a decision variable (the route then as B-splines of distance).  The links
+carry the clock across each event and the battery with the charge the array gives
+there; the battery may take less only where it is full, and what it refuses is priced,
+so the optimum takes it all whenever there is room.  The objective is the arrival at the
+finish, plus prices on driving and braking at once and on spilled sun.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..problem import CREEP_SPEED, OVERLAP_PENALTY
+from .guesses import PhaseGuess
+from .phases import MIN_PHASE_M, RaceContext, link_charge, link_time, phase_boundary, position
+from .program import Program, Scales
+from .transcriptions import PhaseBounds, PhaseEnds, PhaseRoute, Transcription
+
+#: Price of spilling solar energy (in a battery row or at a link), per typical road load
+#: times the route length (about the race's traction energy), relative to the scaled
+#: arrival time [-]: small enough that burning the surplus never pays.
+SPILL_PRICE = 1e-4
+#: Scale of the day-end distance variables [m].
+POSITION_SCALE_M = 1.0e4
+
+
+@dataclass
+class RaceNLP:
+    """A race's NLP for ``casadi.nlpsol``, its bounds and the maps back to phases."""
+
+    program: Program
+    nlp: dict
+    bounds: dict
+    offsets: list
+    nights: list
+
+
+def ramp_lengths_m(ctx: RaceContext) -> tuple[float, float]:
+    """Distances the car needs to reach the least speed from rest at full drive, and to
+    stop from it at full braking, on a level road (doubled for grades and margin) [m]."""
+    target = ctx.min_speed_mps
+    if target <= 0.0:
+        return 0.0, 0.0
+    model, car = ctx.model, ctx.model.car
+    speeds = np.linspace(0.0, target, 65)
+    middle = 0.5 * (speeds[1:] + speeds[:-1])
+    resisting = np.asarray(model.resisting_force(middle, 0.0), dtype=float)
+    push = np.minimum(car.max_drive_force_n, car.max_drive_power_w / np.maximum(middle, CREEP_SPEED)) - resisting
+    launch = float(np.sum(model.effective_mass * middle * np.diff(speeds) / np.maximum(push, 1e-3)))
+    brakes = car.max_brake_force_n + (car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
+    stop = model.effective_mass * target**2 / (2.0 * max(brakes, 1.0))
+    return 2.0 * launch + 10.0, 2.0 * stop + 10.0
+
+
+def _speed_bounds(ctx, transcription, index, count, nodes_m, boundary, ramps):
+    limit = ctx.speed_limits(nodes_m)
+    low = np.minimum(np.full(limit.size, CREEP_SPEED), limit)
+    high = limit.copy()
+    # the least speed holds everywhere but the ramps out of a start and into a stop
+    launch, stop = ramps
+    if ctx.min_speed_mps > 0.0:
+        away = nodes_m - nodes_m[0] >= launch
+        if index < count - 1 or isinstance(boundary.final_speed, float):
+            away &= nodes_m[-1] - nodes_m >= stop
+        low = np.where(away, np.maximum(low, np.minimum(ctx.min_speed_mps, limit)), low)
+    final = boundary.final_speed
+    if final == "initial" and boundary.initial_speed_mps is not None:
+        final = float(boundary.initial_speed_mps)  # a lap from a fixed start speed
+    if boundary.initial_speed_mps is not None:
+        low[0] = high[0] = min(boundary.initial_speed_mps, limit[0])
+    else:
+        low[0] = 0.0
+    if isinstance(final, float):
+        low[-1] = high[-1] = min(final, limit[-1])
+    elif transcription.free_finish_may_stop:
+        low[-1] = 0.0
+    return low, high
+
+
+def _phase_route(ctx: RaceContext, phase, nodes, guess_nodes_m, with_heading: bool) -> PhaseRoute:
+    n = phase.tau.size
+    if phase.movable:
+        splines = ctx.splines
+        grade = splines.interval_grade_rad(nodes)
+        middle = 0.5 * (nodes[:, 1:] + nodes[:, :-1])
+        heading = splines.heading_deg(nodes) if with_heading else ca.DM.zeros(1, n)
+        mid_heading = splines.heading_deg(middle) if with_heading else ca.DM.zeros(1, n - 1)
+        return PhaseRoute(nodes, grade, grade, heading, grade, grade, mid_heading, with_heading)
+    stretch = ctx.stretch(guess_nodes_m)
+    row = lambda values: ca.DM(np.asarray(values, dtype=float)).T
+    heading = stretch.heading_deg if with_heading and stretch.heading_deg is not None else np.zeros(n)
+    mid_heading = stretch.midpoint_heading_deg if with_heading and stretch.midpoint_heading_deg is not None else np.zeros(n - 1)
+    return PhaseRoute(
+        nodes=row(stretch.distance_m),
+        grade_a=row(stretch.grade_rad[:-1]),
+        grade_b=row(stretch.grade_rad[1:]),
+        heading=row(heading),
+        interval_grade=row(stretch.mean_grade_rad),
+        mid_grade=row(stretch.midpoint_grade_rad),
+        mid_heading=row(mid_heading),
+        with_heading=with_heading,
+    )
+
+
+def _phase_bounds(ctx, transcription, phase, index, count, guess: PhaseGuess, reserve_j: float, ramps, time_scale_s: float) -> PhaseBounds:
+    clock = ctx.clock
+    nodes_m = guess.nodes_m
+    n = nodes_m.size
+    boundary = phase_boundary(ctx, index, count, 0.0, ctx.initial_energy_j)
+    speed_low, speed_high = _speed_bounds(ctx, transcription, index, count, nodes_m, boundary, ramps)
+    floor = ctx.min_energy_j + reserve_j
+    energy_low, energy_high = np.full(n, floor), np.full(n, ctx.max_energy_j)
+    if index == 0:
+        energy_low[0] = energy_high[0] = ctx.initial_energy_j
+    if index == count - 1:
+        energy_low[-1] = max(floor, ctx.final_min_energy_j)
+    # Clock: an offset (the guessed departure) plus a scaled variable, so its raw value is O(1).
+    offset = float(guess.values["time"][0])
+    opening = clock.departure_s(phase.day) if phase.day == clock.first_day else clock.open_s(phase.day)
+    close = clock.close_s(phase.day)
+    time_low, time_high = np.full(n, opening), np.full(n, close if math.isfinite(close) else np.inf)
+    if index == 0:
+        time_low[0] = time_high[0] = clock.departure_s(phase.day)
+    if phase.start.kind == "night":
+        time_low[0] = time_high[0] = clock.open_s(phase.day)
+    if phase.end.kind == "night":
+        time_low[-1] = close
+    elif phase.end.kind == "night_at_stop":
+        time_low[-1] = close - ctx.stops[phase.end.stop].duration_s
+    elif phase.end.kind == "stop" and math.isfinite(close):
+        time_high[-1] = close - ctx.stops[phase.end.stop].duration_s
+    limit = ctx.speed_limits(nodes_m)
+    return PhaseBounds(speed_low, speed_high, limit, energy_low, energy_high, time_low, time_high, floor, ctx.max_energy_j, offset, time_scale_s)
+
+
+def build_race_nlp(
+    ctx: RaceContext, phases, guesses, nights: dict, scales: Scales, transcription: Transcription, reserve_j: float = 0.0
+) -> RaceNLP:
+    """All phases, their links and the arrival-time objective as one NLP.
+
+    Parameters
+    ----------
+    ctx : the race
+    phases : list of :class:`planner.ocp.phases.Phase`
+    guesses : one :class:`planner.ocp.guesses.PhaseGuess` per phase
+    nights : guessed day-end distances by calendar day [m]
+    scales : variable scales
+    transcription : the transcription of every phase
+    reserve_j : energy held above the battery's floor at every node [J]
+    """
+    program = Program()
+    night_vars = {}
+    for day in sorted(nights):
+        ctx.charges.night(day, nights[day])
+        low, high = ctx.charges.night_range(day)
+        night_vars[day] = program.variable(f"night_{day}", 1, POSITION_SCALE_M, low, high, nights[day])
+    where = lambda event: night_vars[event.day] if event.kind == "night" else position(ctx, event, {})
+    with_heading = not ctx.model.calm
+    ramps = ramp_lengths_m(ctx)
+    ends: list[PhaseEnds] = []
+    offsets, ends_at = [], []
+    # each phase's clock scaled by its share of the race's expected driving time
+    durations = np.array([float(g.values["time"][-1] - g.values["time"][0]) for g in guesses])
+    time_scales = np.maximum(scales.time_s * durations / max(float(np.sum(durations)), 1e-9), 60.0)
+    for index, (phase, guess) in enumerate(zip(phases, guesses)):
+        s0, s1 = where(phase.start), where(phase.end)
+        nodes = None
+        if phase.movable:
+            nodes = s0 + ca.DM(phase.tau).T * (s1 - s0)
+            program.constrain(s1 - s0, POSITION_SCALE_M, MIN_PHASE_M, np.inf)
+        route = _phase_route(ctx, phase, nodes, guess.nodes_m, with_heading)
+        bounds = _phase_bounds(ctx, transcription, phase, index, len(phases), guess, reserve_j, ramps, float(time_scales[index]))
+        ends.append(transcription.add_phase(program, ctx.model, scales, index, route, bounds, guess.values))
+        offsets.append(bounds.time_offset_s)
+        ends_at.append(s1)
+    spilled = sum((end.spilled for end in ends), ca.DM.zeros(1, 1))
+    for phase, before, after, s1 in zip(phases[:-1], ends[:-1], ends[1:], ends_at[:-1]):
+        event = phase.end
+        if event.kind != "night":
+            program.constrain(after.t0 - link_time(ctx, event, before.t1), 60.0)
+        charge = link_charge(ctx, event, before.t1, s1)
+        program.constrain(after.e0 - before.e1 - charge, scales.energy_j, -np.inf, 0.0)
+        spilled = spilled + (before.e1 + charge - after.e0)
+    if ctx.final_speed == "initial":
+        program.constrain(ends[-1].v1 - ends[0].v0, scales.speed_mps)
+    # Arrival time, plus a price on driving and braking at once (zero on every plan that
+    # does not do both, so it leaves the minimum-time optimum alone and removes the
+    # freedom to burn energy where energy is plentiful), plus the spill's price.
+    length = ctx.length_m
+    overlap = sum((end.overlap for end in ends), ca.DM.zeros(1, 1))
+    objective = (
+        (ends[-1].t1 - ends[0].t0) / scales.time_s
+        + OVERLAP_PENALTY * overlap / (scales.typical_force_n**2 * length)
+        + SPILL_PRICE * spilled / (scales.typical_force_n * length)
+    )
+    nlp, bounds = program.nlp(objective)
+    return RaceNLP(program, nlp, bounds, offsets, sorted(nights))
+
+
+def pack_guess(problem: RaceNLP, guesses, nights: dict) -> np.ndarray:
+    """The raw first-guess vector of a race NLP."""
+    values = {f"night_{day}": s for day, s in nights.items()}
+    for index, (guess, offset) in enumerate(zip(guesses, problem.offsets)):
+        for name, array in guess.values.items():
+            values[f"{name}_{index}"] = array - offset if name == "time" else array
+    return problem.program.pack(values)
+
+
+def solved_phases(ctx: RaceContext, problem: RaceNLP, phases, raw, transcription):
+    """Day ends [m], node distances [m] and physical values of each phase from a solution."""
+    values = problem.program.unpack(raw)
+    nights = {day: float(values[f"night_{day}"][0]) for day in problem.nights}
+    nodes, phase_values = [], []
+    for index, (phase, offset) in enumerate(zip(phases, problem.offsets)):
+        s0, s1 = position(ctx, phase.start, nights), position(ctx, phase.end, nights)
+        nodes.append(s0 + phase.tau * (s1 - s0))
+        phase_values.append(transcription.phase_values(values, index, offset))
+    return nights, nodes, phase_values

@@ -1,0 +1,416 @@
+"""Direct collocation of one driving phase: the trapezoidal rule and Hermite-Simpson.
+
+Both transcriptions add one phase's variables and rows to a :class:`Program`, with the
+same interface, so every race (one stretch or many days) is built by one builder
+(:mod:`planner.ocp.nlp`).
+
+:class:`Trapezoidal`
+    States at the nodes, controls constant over each interval.  The kinetic energy
+    ``e = v^2/2`` is linear in ``s`` within an interval, so the time over it is exactly
+    ``2 ds / (v_k + v_{k+1})``, finite from a standing start.  The battery integrates
+    traction energy per metre exactly for the held force, and the bus power (aux minus
+    sun) by the trapezoidal rule in time.  Node controls would let the rule see only the
+    mean of two neighbours, an odd-even freedom (drive at one node, brake at the next)
+    that wastes energy unseen.
+:class:`HermiteSimpson`
+    Separated Hermite-Simpson: a midpoint speed and midpoint controls per interval;
+    ``e``, ``t`` and ``E`` obey Simpson's quadrature with Hermite midpoints.  An interval
+    that starts or ends at rest, where ``1/v`` is unbounded, integrates ``t`` and ``E``
+    over its two halves with the exact constant-acceleration time instead.
+
+Gravity's work over an interval is the weight times its elevation change in both.
+Each interval's defects are one CasADi ``SX`` function of that interval's states,
+controls and route data, mapped over the phase's intervals.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..guess import interval_controls, node_controls
+from ..problem import VehicleModel
+from .program import Program, Scales
+
+#: The friction brakes' work is priced as if it were that force times the drive force [N]:
+#: with energy to spare, braking then goes to the motor first (as it would with energy
+#: short, where regeneration pays), and the plan's split is the one a driver would use.
+FRICTION_PRICE_N = 1.0
+#: Intervals whose first guess comes within this share of the battery's span of full may
+#: spill solar energy (trapezoidal) [-].
+SPILL_ZONE = 0.25
+#: How the interval functions are mapped over the mesh: CasADi "serial" or "thread".
+#: Two threads cut the WSC survey's Hessian evaluations from 2.76 s to 2.31 s.
+MAP_PARALLELIZATION = "thread"
+MAP_THREADS = max(1, min(2, os.cpu_count() or 1))
+
+
+@dataclass
+class PhaseRoute:
+    """One phase's route data as rows over its nodes or intervals (numbers or symbols).
+
+    Attributes
+    ----------
+    nodes : node distances, 1 x n [m]
+    grade_a, grade_b : road angle at each interval's two ends, 1 x (n-1) [rad]
+    heading : heading at the nodes, 1 x n [deg] (zeros without wind)
+    interval_grade : each interval's mean road angle from its elevation change, 1 x (n-1) [rad]
+    mid_grade, mid_heading : at the interval midpoints, 1 x (n-1) [rad], [deg]
+    with_heading : the heading is used (wind)
+    """
+
+    nodes: object
+    grade_a: object
+    grade_b: object
+    heading: object
+    interval_grade: object
+    mid_grade: object
+    mid_heading: object
+    with_heading: bool
+
+
+@dataclass
+class PhaseBounds:
+    """Bounds of one phase's node states (physical units).
+
+    Attributes
+    ----------
+    speed_low, speed_high : [m s^-1]
+    speed_limit : the route's and the race's limit at the nodes [m s^-1]
+    energy_low, energy_high : [J]
+    time_low, time_high : [s]
+    energy_floor, energy_ceiling : the battery's bounds inside intervals [J]
+    time_offset_s, time_scale_s : the clock is ``offset + scale * raw`` [s]
+    """
+
+    speed_low: np.ndarray
+    speed_high: np.ndarray
+    speed_limit: np.ndarray
+    energy_low: np.ndarray
+    energy_high: np.ndarray
+    time_low: np.ndarray
+    time_high: np.ndarray
+    energy_floor: float
+    energy_ceiling: float
+    time_offset_s: float
+    time_scale_s: float
+
+
+@dataclass
+class PhaseEnds:
+    """A phase's states at its two ends and its objective terms (CasADi expressions).
+
+    Attributes
+    ----------
+    v0, v1 : speed [m s^-1]; e0, e1 : battery [J]; t0, t1 : clock [s]
+    overlap : drive times braking force over distance, summed [N^2 m]
+    spilled : solar energy the battery refused on the spill zone, summed [J]
+    """
+
+    v0: object
+    v1: object
+    e0: object
+    e1: object
+    t0: object
+    t1: object
+    overlap: object
+    spilled: object
+
+
+def _row(x):
+    return ca.reshape(x, 1, x.numel())
+
+
+class Transcription:
+    """The interface every transcription keeps (see the module docstring)."""
+
+    name = ""
+    #: a free (or lap) finish may end at rest
+    free_finish_may_stop = True
+
+    def control_guess(self, model: VehicleModel, stretch, speed, time) -> dict:
+        """First-guess controls (and midpoints) for node speeds [m s^-1] and clock [s]."""
+        raise NotImplementedError
+
+    def add_phase(self, program: Program, model, scales: Scales, index: int, route: PhaseRoute, bounds: PhaseBounds, guess: dict) -> PhaseEnds:
+        """Add one phase's variables and rows to ``program``; its ends and objective terms."""
+        raise NotImplementedError
+
+    def phase_values(self, values: dict, index: int, offset_s: float) -> dict:
+        """A phase's physical values from the program's, by their plain names."""
+        names = ("speed", "energy", "time", "drive", "regen", "brake") + self.midpoint_names
+        out = {name: values[f"{name}_{index}"] for name in names}
+        out["time"] = out["time"] + offset_s
+        return out
+
+    midpoint_names: tuple = ()
+
+    def _states(self, program, scales, index, bounds, guess, n):
+        offset = bounds.time_offset_s
+        v = program.variable(f"speed_{index}", n, scales.speed_mps, bounds.speed_low, bounds.speed_high, guess["speed"])
+        energy = program.variable(f"energy_{index}", n, scales.energy_j, bounds.energy_low, bounds.energy_high, guess["energy"])
+        clock = offset + program.variable(
+            f"time_{index}", n, bounds.time_scale_s, bounds.time_low - offset, bounds.time_high - offset, guess["time"] - offset
+        )
+        return v, energy, clock
+
+    @staticmethod
+    def _force_bounds(car):
+        return car.max_drive_force_n, car.max_regen_force_n if car.regen_efficiency > 0 else 0.0, car.max_brake_force_n
+
+
+class Trapezoidal(Transcription):
+    """The trapezoidal rule with interval-constant controls (see the module docstring)."""
+
+    name = "trapezoidal"
+
+    def control_guess(self, model, stretch, speed, time) -> dict:
+        return interval_controls(model, stretch, speed, time)
+
+    def add_phase(self, program, model, scales, index, route, bounds, guess):
+        car = model.car
+        n = bounds.speed_low.size
+        v, energy, clock = self._states(program, scales, index, bounds, guess, n)
+        drive, regen, brake = (
+            program.variable(f"{name}_{index}", n - 1, scales.force_n, 0.0, bound, guess[name])
+            for name, bound in zip(("drive", "regen", "brake"), self._force_bounds(car))
+        )
+        nodes = route.nodes
+        # The sun and the wind at the nodes, one vectorised call each (their splines are
+        # call nodes: evaluated once for all nodes rather than once per interval end).
+        bus = _row(model.bus_power(nodes, _row(clock)) + 0.0 * _row(clock))
+        if model.calm:
+            wind = ca.DM.zeros(2, n)
+        else:
+            east, north = model.wind_model.velocity(nodes, _row(clock))
+            wind = ca.vertcat(_row(east + 0.0 * _row(clock)), _row(north + 0.0 * _row(clock)))
+        environment = ca.vertcat(bus, wind)
+        route_a = ca.vertcat(nodes[:, :-1], route.grade_a, route.heading[:, :-1])
+        route_b = ca.vertcat(nodes[:, 1:], route.grade_b, route.heading[:, 1:])
+        states_a = ca.vertcat(_row(v[:-1]), _row(energy[:-1]), _row(clock[:-1]))
+        states_b = ca.vertcat(_row(v[1:]), _row(energy[1:]), _row(clock[1:]))
+        controls = ca.vertcat(_row(drive), _row(regen), _row(brake))
+        interval = trapezoidal_interval(model, scales, route.with_heading)
+        defects, power = interval.map(n - 1, MAP_PARALLELIZATION, MAP_THREADS)(
+            states_a, states_b, controls, route_a, route_b, environment[:, :-1], environment[:, 1:], route.interval_grade
+        )
+        ds = nodes[:, 1:] - nodes[:, :-1]
+        # the penalty on the vectors, so that the objective's gradient does not run the
+        # whole mapped graph
+        overlap = ds * (_row(drive) * (_row(brake) + _row(regen)) + FRICTION_PRICE_N * _row(brake))
+        # The battery row is an inequality where the first guess nears a full battery:
+        # the battery may take less than it is offered there, the array's surplus spilled.
+        # Spilling is priced, so it happens only where the ceiling forces it; an
+        # inequality everywhere costs IPOPT iterations for nothing.
+        span = max(bounds.energy_ceiling - bounds.energy_floor, 1.0)
+        guess_energy = np.asarray(guess["energy"], dtype=float)
+        near_full = np.maximum(guess_energy[1:], guess_energy[:-1]) > bounds.energy_ceiling - SPILL_ZONE * span
+        program.constrain(ca.vec(defects[:2, :]), 1.0)
+        program.constrain(ca.vec(defects[2, :]), 1.0, np.where(near_full, -np.inf, 0.0), 0.0)
+        zone = [int(i) for i in np.flatnonzero(near_full)]
+        spilled = ca.DM.zeros(1, 1)
+        if zone:
+            take = lambda x: _row(x)[:, zone]
+            steps = take(energy[1:] - energy[:-1]) + take(ds) * take(model.traction_energy_rate(drive, regen))
+            spilled = -ca.sum2(steps + take(clock[1:] - clock[:-1]) * 0.5 * take(bus[:, 1:] + bus[:, :-1]))
+        if np.isfinite(car.max_drive_power_w):
+            program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w)
+        return PhaseEnds(v[0], v[-1], energy[0], energy[-1], clock[0], clock[-1], ca.sum2(overlap), spilled)
+
+
+class HermiteSimpson(Transcription):
+    """Separated Hermite-Simpson with midpoint speeds and controls (see the module docstring)."""
+
+    name = "hermite-simpson"
+    # its Simpson weights divide by the finish speed: a free finish keeps the creep bound
+    free_finish_may_stop = False
+    midpoint_names = ("speed_mid", "drive_mid", "regen_mid", "brake_mid")
+
+    def control_guess(self, model, stretch, speed, time) -> dict:
+        controls = node_controls(model, stretch, speed, time)
+        middle = lambda values: 0.5 * (values[1:] + values[:-1])
+        controls.update({name + "_mid": middle(controls[name]) for name in ("drive", "regen", "brake")})
+        controls["speed_mid"] = middle(speed)
+        return controls
+
+    def add_phase(self, program, model, scales, index, route, bounds, guess):
+        car = model.car
+        n = bounds.speed_low.size
+        v, energy, clock = self._states(program, scales, index, bounds, guess, n)
+        force_bounds = self._force_bounds(car)
+        drive, regen, brake = (
+            program.variable(f"{name}_{index}", n, scales.force_n, 0.0, bound, guess[name])
+            for name, bound in zip(("drive", "regen", "brake"), force_bounds)
+        )
+        mid_limit = np.minimum(bounds.speed_limit[1:], bounds.speed_limit[:-1])
+        v_m = program.variable(f"speed_mid_{index}", n - 1, scales.speed_mps, 0.0, mid_limit, guess["speed_mid"])
+        drive_m, regen_m, brake_m = (
+            program.variable(f"{name}_mid_{index}", n - 1, scales.force_n, 0.0, bound, guess[name + "_mid"])
+            for name, bound in zip(("drive", "regen", "brake"), force_bounds)
+        )
+        nodes = route.nodes
+        states_a = ca.vertcat(_row(v[:-1]), _row(energy[:-1]), _row(clock[:-1]))
+        states_b = ca.vertcat(_row(v[1:]), _row(energy[1:]), _row(clock[1:]))
+        controls_a = ca.vertcat(_row(drive[:-1]), _row(regen[:-1]), _row(brake[:-1]))
+        controls_b = ca.vertcat(_row(drive[1:]), _row(regen[1:]), _row(brake[1:]))
+        middle = ca.vertcat(_row(v_m), _row(drive_m), _row(regen_m), _row(brake_m))
+        route_a = ca.vertcat(nodes[:, :-1], route.grade_a, route.heading[:, :-1])
+        route_b = ca.vertcat(nodes[:, 1:], route.grade_b, route.heading[:, 1:])
+        route_m = ca.vertcat(0.5 * (nodes[:, 1:] + nodes[:, :-1]), route.mid_grade, route.mid_heading)
+        arguments = [states_a, states_b, controls_a, controls_b, middle, route_a, route_b, route_m, route.interval_grade]
+        standing = bounds.speed_high[0] <= 0.0
+        stopping = bounds.speed_high[-1] <= 0.0 and (n > 2 or not standing)
+        pieces = []
+        if standing:
+            first = hermite_simpson_interval(model, scales, route.with_heading, at_rest=True)
+            pieces.append(first(*(a[:, 0] for a in arguments)))
+            arguments = [a[:, 1:] for a in arguments]
+        tail = None
+        if stopping:
+            last = hermite_simpson_interval(model, scales, route.with_heading, at_rest=True)
+            tail = last(*(a[:, -1] for a in arguments))
+            arguments = [a[:, :-1] for a in arguments]
+        count = arguments[0].shape[1]
+        if count > 0:
+            regular = hermite_simpson_interval(model, scales, route.with_heading, at_rest=False)
+            pieces.append(regular.map(count, MAP_PARALLELIZATION, MAP_THREADS)(*arguments))
+        if tail is not None:
+            pieces.append(tail)
+        defects, power, overlap, energy_mid = (ca.horzcat(*(p[i] for p in pieces)) for i in range(4))
+        program.constrain(ca.vec(defects), 1.0)
+        # the battery's bounds hold at the midpoints too
+        program.constrain(ca.vec(energy_mid), scales.energy_j, bounds.energy_floor, bounds.energy_ceiling)
+        if np.isfinite(car.max_drive_power_w):
+            program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w)
+        return PhaseEnds(v[0], v[-1], energy[0], energy[-1], clock[0], clock[-1], ca.sum2(overlap), ca.DM.zeros(1, 1))
+
+
+TRANSCRIPTIONS = {"trapezoidal": Trapezoidal, "hermite-simpson": HermiteSimpson}
+
+
+def transcription_named(name: str) -> Transcription:
+    """The transcription of a scenario's ``solver.transcription``."""
+    return TRANSCRIPTIONS[name]()
+
+
+# ---- interval functions -------------------------------------------------------------
+def _interval_symbols(with_heading: bool):
+    """SX symbols of one interval's route data: (distance, grade, heading) at both ends."""
+    route_a, route_b = ca.SX.sym("route_a", 3), ca.SX.sym("route_b", 3)
+    heading_a = route_a[2] if with_heading else None
+    heading_b = route_b[2] if with_heading else None
+    return route_a, route_b, heading_a, heading_b
+
+
+def trapezoidal_interval(model: VehicleModel, scales: Scales, with_heading: bool) -> ca.Function:
+    """Scaled defects of one trapezoidal interval with interval-constant controls.
+
+    Kinetic energy: ``(e_b - e_a)/ds = (F_d - F_r - F_b - (DR_a + DR_b)/2 - W sin(alpha_ab)) / M_e``
+    with DR drag plus rolling resistance at the nodes and alpha_ab the interval's mean road
+    angle from its elevation change.  Time: ``(t_b - t_a)(v_a + v_b) = 2 ds`` (exact when
+    ``e`` is linear in ``s``).  Battery: ``E_b - E_a = -ds (F_d/eta_d - F_r eta_r) -
+    (t_b - t_a)(bus_a + bus_b)/2``.  Inputs: states ``(v [m s^-1], E [J], t [s])`` at both
+    ends, controls ``(F_drive, F_regen, F_brake)`` [N], route rows ``(distance [m], grade
+    [rad], heading [deg])`` at both ends, environment rows ``(P_aux - P_sun [W], wind east,
+    north [m s^-1])`` at both ends, the mean grade [rad].  Outputs: the scaled defects and
+    the drive power at both ends [W].
+    """
+    car = model.car
+    a, b, u = ca.SX.sym("states_a", 3), ca.SX.sym("states_b", 3), ca.SX.sym("controls", 3)
+    route_a, route_b, heading_a, heading_b = _interval_symbols(with_heading)
+    env_a, env_b = ca.SX.sym("environment_a", 3), ca.SX.sym("environment_b", 3)
+    mean_grade = ca.SX.sym("mean_grade")
+    (va, ea, ta), (vb, eb, tb) = (a[0], a[1], a[2]), (b[0], b[1], b[2])
+    drive, regen, brake = u[0], u[1], u[2]
+    ds = route_b[0] - route_a[0]
+    air_a = model.air_and_rolling_force(va, route_a[1], route_a[0], ta, heading_a, wind=(env_a[1], env_a[2]))
+    air_b = model.air_and_rolling_force(vb, route_b[1], route_b[0], tb, heading_b, wind=(env_b[1], env_b[2]))
+    net = drive - regen - brake - 0.5 * (air_a + air_b) - model.weight_along(mean_grade)
+    kinetic = (0.5 * vb * vb - 0.5 * va * va) / ds - net / model.effective_mass
+    dt = tb - ta
+    clock = dt * (va + vb) - 2.0 * ds
+    battery = (eb - ea) + ds * model.traction_energy_rate(drive, regen) + dt * 0.5 * (env_a[0] + env_b[0])
+    defects = ca.vertcat(
+        kinetic / (scales.force_n / model.effective_mass),
+        clock / (2.0 * ds),
+        battery / (ds * scales.force_n / car.drive_efficiency),
+    )
+    power = ca.vertcat(drive * va, drive * vb)
+    return ca.Function("trapezoidal_interval", [a, b, u, route_a, route_b, env_a, env_b, mean_grade], [defects, power])
+
+
+def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: bool, at_rest: bool) -> ca.Function:
+    """Scaled defects of one separated Hermite-Simpson interval.
+
+    For ``x = (e, t, E)`` with ``x' = f``: the Hermite midpoint
+    ``x_m = (x_a + x_b)/2 + ds (f_a - f_b)/8`` and Simpson's rule
+    ``x_b - x_a = ds (f_a + 4 f_m + f_b)/6``.  ``e`` has a midpoint variable (the midpoint
+    speed); ``t`` and ``E`` use the Hermite midpoint as an expression.  An interval that
+    starts or ends at rest (``at_rest``) integrates ``t`` and ``E`` over its two halves
+    with the exact constant-acceleration time ``2 h / (v + v')``.
+    Outputs: the scaled defects, the drive power at its three points [W], the overlap
+    [N^2 m] and the battery energy at the midpoint [J].
+    """
+    car = model.car
+    a, b = ca.SX.sym("states_a", 3), ca.SX.sym("states_b", 3)
+    ua, ub, mid = ca.SX.sym("controls_a", 3), ca.SX.sym("controls_b", 3), ca.SX.sym("middle", 4)
+    route_a, route_b, heading_a, heading_b = _interval_symbols(with_heading)
+    route_m = ca.SX.sym("route_m", 3)
+    mean_grade = ca.SX.sym("mean_grade")
+    (va, ea, ta), (vb, eb, tb) = (a[0], a[1], a[2]), (b[0], b[1], b[2])
+    vm, um = mid[0], mid[1:4]
+    ds = route_b[0] - route_a[0]
+    sm, grade_m = route_m[0], route_m[1]
+    heading_m = route_m[2] if with_heading else None
+
+    def kinetic_rate(speed, u, grade, dist, clock, head):
+        return model.kinetic_energy_rate(speed, u[0], u[1], u[2], grade, dist, clock, head)
+
+    ka = kinetic_rate(va, ua, route_a[1], route_a[0], ta, heading_a)
+    kb = kinetic_rate(vb, ub, route_b[1], route_b[0], tb, heading_b)
+    tra_a, tra_b, tra_m = (model.traction_energy_rate(u[0], u[1]) for u in (ua, ub, um))
+    bus_a, bus_b = model.bus_power(route_a[0], ta), model.bus_power(route_b[0], tb)
+    if at_rest:
+        first_half, second_half = ds / (va + vm), ds / (vm + vb)
+        tm = ta + first_half
+        dt = first_half + second_half
+    else:
+        tm = 0.5 * (ta + tb) + ds / 8.0 * (1.0 / va - 1.0 / vb)
+        dt = ds / 6.0 * (1.0 / va + 4.0 / vm + 1.0 / vb)
+    km = kinetic_rate(vm, um, grade_m, sm, tm, heading_m)
+    bus_m = model.bus_power(sm, tm)
+    if at_rest:
+        bus_energy = first_half * 0.5 * (bus_a + bus_m) + second_half * 0.5 * (bus_m + bus_b)
+    else:
+        bus_energy = ds / 6.0 * (bus_a / va + 4.0 * bus_m / vm + bus_b / vb)
+    accel_scale = scales.force_n / model.effective_mass
+    midpoint = 0.5 * vm * vm - 0.25 * (va * va + vb * vb) - ds / 8.0 * (ka - kb)
+    # Simpson's rule for drag, rolling and the controls; gravity from the interval's
+    # elevation change, so the work against it is exact (as in the trapezoidal rule).
+    gravity = lambda grade: model.weight_along(grade) / model.effective_mass
+    simpson = ((ka + gravity(route_a[1])) + 4.0 * (km + gravity(grade_m)) + (kb + gravity(route_b[1]))) / 6.0
+    kinetic = (0.5 * vb * vb - 0.5 * va * va) / ds - (simpson - gravity(mean_grade))
+    clock = (tb - ta) - dt
+    battery = (eb - ea) + ds / 6.0 * (tra_a + 4.0 * tra_m + tra_b) + bus_energy
+    defects = ca.vertcat(
+        midpoint / (accel_scale * ds),
+        kinetic / accel_scale,
+        clock / (ds / scales.speed_mps),
+        battery / (ds * scales.force_n / car.drive_efficiency),
+    )
+    power = ca.vertcat(ua[0] * va, um[0] * vm, ub[0] * vb)
+    # Driving anywhere in the interval times braking anywhere in it: this also prices
+    # driving at the midpoint against braking at the nodes.
+    driving = (ua[0] + 4.0 * um[0] + ub[0]) / 6.0
+    braking = (ua[1] + ua[2] + 4.0 * (um[1] + um[2]) + ub[1] + ub[2]) / 6.0
+    friction = (ua[2] + 4.0 * um[2] + ub[2]) / 6.0
+    overlap = ds * (driving * braking + FRICTION_PRICE_N * friction)
+    if at_rest:
+        energy_mid = ea - 0.25 * ds * (tra_a + tra_m) - first_half * 0.5 * (bus_a + bus_m)
+    else:
+        energy_mid = 0.5 * (ea + eb) + ds / 8.0 * ((-tra_a - bus_a / va) - (-tra_b - bus_b / vb))
+    name = "hermite_simpson_at_rest" if at_rest else "hermite_simpson_interval"
+    return ca.Function(name, [a, b, ua, ub, mid, route_a, route_b, route_m, mean_grade], [defects, power, overlap, energy_mid])
