@@ -30,7 +30,7 @@ STANDARD_PRESSURE = 101325.0
 SUTHERLAND_VISCOSITY_REF = 1.716e-5
 SUTHERLAND_TEMPERATURE_REF = 273.15
 SUTHERLAND_CONSTANT = 110.4
-#: Width of the smooth absolute value used for the signed air-speed square [m s^-1].
+#: Width of the smoothed sign of the axial air speed in :func:`signed_drag` [m s^-1].
 AIR_SPEED_SMOOTHING = 1e-2
 
 
@@ -230,38 +230,50 @@ def pitching_moment_coefficient(moment, dynamic_pressure_value, frontal_area, le
     return moment / (dynamic_pressure_value * frontal_area * length)
 
 
-def signed_drag(drag_area, density, axial_air_speed):
-    """Drag along the car's axis for a signed axial air speed.
+def signed_drag(drag_area, density, axial_air_speed, lateral_air_speed=0.0):
+    """Drag along the car's axis, eqs. (2.1)-(2.2) on the whole relative wind.
 
-    D = rho c_D A_D V_R |V_R| / 2: eq. (2.1) with the sign of the relative wind kept, so
-    that a tailwind faster than the car pushes it.  ``|V_R|`` is smoothed over
-    ``AIR_SPEED_SMOOTHING`` so the expression is differentiable at zero air speed
-    (relative error below 1e-4 at 1 m/s).
+    ``D = c_D A_D q s(V_x)`` with ``q = rho (V_x^2 + V_y^2) / 2`` the dynamic pressure of
+    the whole relative wind and ``s`` the sign of its axial component ``V_x``.  Drag is
+    the aerodynamic force along the car's x axis (fig. 2.1) and ``c_D(beta)`` is
+    referred to the whole ``q`` at every yaw angle (as in a yawed wind-tunnel test), so
+    its size is ``c_D A_D q``, not the axial component ``c_D A_D rho V_x^2 / 2``
+    (``cos^2 beta`` smaller) nor ``c_D A_D q cos beta``.  Sign convention: ``D > 0``
+    retards the car while the relative wind comes from ahead (``V_x > 0``); a tailwind
+    faster than the car (``V_x < 0``) pushes it, ``D < 0``.  The sign is smoothed,
+    ``s(V_x) = V_x / sqrt(V_x^2 + eps^2)`` with ``eps =`` :data:`AIR_SPEED_SMOOTHING`
+    (0.01 m/s), so the expression is differentiable everywhere and needs no square root
+    of the air speed: its relative error is ``eps^2 / (2 V_x^2)``, 5e-5 at 1 m/s of
+    axial air speed and 1e-7 at 20 m/s.  The drag factor ``c_D(beta) / c_D(0)`` is the
+    caller's (see :func:`road_load`).
 
     Parameters
     ----------
-    drag_area : c_D A_D [m^2]
-    density : air density [kg m^-3]
-    axial_air_speed : air speed along the car's axis, positive from ahead [m s^-1]
+    drag_area : float or array or CasADi
+        c_D A_D at zero yaw [m^2]
+    density : float or array or CasADi
+        air density [kg m^-3]
+    axial_air_speed : float or array or CasADi
+        relative wind along the car's axis, positive from ahead [m s^-1]
+    lateral_air_speed : float or array or CasADi
+        relative wind across the car's axis, positive from the right [m s^-1]; its sign
+        does not matter
 
     Returns
     -------
-    D [N], positive opposing the motion
+    D : float or array or CasADi
+        drag along the car's axis, positive opposing the motion [N]
     """
-    return (
-        0.5
-        * density
-        * drag_area
-        * axial_air_speed
-        * m.smooth_abs(axial_air_speed, AIR_SPEED_SMOOTHING)
-    )
+    direction = axial_air_speed / m.smooth_abs(axial_air_speed, AIR_SPEED_SMOOTHING)
+    whole_squared = axial_air_speed * axial_air_speed + lateral_air_speed * lateral_air_speed
+    return 0.5 * density * drag_area * whole_squared * direction
 
 
 # --------------------------------------------------------------------------------------
 # Wind relative to the car (fig. 2.1)
 # --------------------------------------------------------------------------------------
 def relative_wind(car_speed, car_heading_deg, wind_speed, wind_from_deg):
-    """Air speed along the car's axis and the yaw angle of the relative wind (fig. 2.1).
+    """The relative wind in the car's axes and its yaw angle (fig. 2.1).
 
     The relative wind is the true wind minus the car's velocity.  Directions are compass
     bearings, clockwise from north; the wind blows *from* ``wind_from_deg``
@@ -269,17 +281,26 @@ def relative_wind(car_speed, car_heading_deg, wind_speed, wind_from_deg):
 
     Parameters
     ----------
-    car_speed : car speed over the ground [m s^-1]
-    car_heading_deg : direction the car travels [deg]
-    wind_speed : true wind speed [m s^-1]
-    wind_from_deg : direction the wind blows from [deg]
+    car_speed : float or array or CasADi
+        car speed over the ground [m s^-1]
+    car_heading_deg : float or array or CasADi
+        direction the car travels [deg]
+    wind_speed : float or array or CasADi
+        true wind speed [m s^-1]
+    wind_from_deg : float or array or CasADi
+        direction the wind blows from [deg]
 
     Returns
     -------
-    axial_air_speed : component of the relative wind along the car's axis, positive when
-        it comes from ahead [m s^-1]
-    yaw_angle : angle of the relative wind from the car's x axis, positive when it comes
-        from the car's right [rad]
+    axial_air_speed : float or array or CasADi
+        component of the relative wind along the car's axis, positive when it comes from
+        ahead [m s^-1]
+    lateral_air_speed : float or array or CasADi
+        component across the car's axis, positive when it comes from the car's right
+        [m s^-1]; the whole relative wind speed is ``hypot(axial, lateral)``
+    yaw_angle : float or array or CasADi
+        angle of the relative wind from the car's x axis, positive when it comes from the
+        car's right [rad]
     """
     towards = wind_from_deg * (np.pi / 180.0)
     return relative_wind_from_velocity(
@@ -288,25 +309,31 @@ def relative_wind(car_speed, car_heading_deg, wind_speed, wind_from_deg):
 
 
 def relative_wind_from_velocity(car_speed, car_heading_deg, wind_east, wind_north):
-    """Relative wind from the true wind's velocity components (the form tables use).
+    """The relative wind from the true wind's velocity components (the form tables use).
 
     Parameters
     ----------
-    car_speed : car speed over the ground [m s^-1]
-    car_heading_deg : direction the car travels, clockwise from north [deg]
-    wind_east, wind_north : velocity of the air over the ground, towards east and north
-        [m s^-1]
+    car_speed : float or array or CasADi
+        car speed over the ground [m s^-1]
+    car_heading_deg : float or array or CasADi
+        direction the car travels, clockwise from north [deg]
+    wind_east, wind_north : float or array or CasADi
+        velocity of the air over the ground, towards east and north [m s^-1]
 
     Returns
     -------
-    axial_air_speed : relative air speed along the car's axis, positive from ahead [m s^-1]
-    yaw_angle : angle of the relative wind from the x axis, positive from the right [rad]
+    axial_air_speed : float or array or CasADi
+        relative wind along the car's axis, positive from ahead [m s^-1]
+    lateral_air_speed : float or array or CasADi
+        relative wind across the car's axis, positive from the right [m s^-1]
+    yaw_angle : float or array or CasADi
+        angle of the relative wind from the x axis, positive from the right [rad]
     """
     heading = car_heading_deg * (np.pi / 180.0)
     forward_east, forward_north = m.sin(heading), m.cos(heading)
     axial = car_speed - (wind_east * forward_east + wind_north * forward_north)
     lateral = wind_north * forward_east - wind_east * forward_north
-    return axial, m.arctan2(lateral, axial)
+    return axial, lateral, m.arctan2(lateral, axial)
 
 
 def headwind_component(car_heading_deg, wind_speed, wind_from_deg):
@@ -592,9 +619,15 @@ def road_load(
     mu2,
     density,
     axial_air_speed=None,
+    lateral_air_speed=0.0,
     drag_factor=1.0,
 ):
     """Resisting forces on the car at speed V on a grade: D + R + W_x of eq. (2.18).
+
+    Drag and lift take the dynamic pressure of the whole relative wind, eqs. (2.1),
+    (2.2) and (2.11): ``q = rho (V_x^2 + V_y^2) / 2``; drag acts along the car's axis
+    with the sign of the axial component (:func:`signed_drag`), lift is positive up and
+    lowers the normal force of the rolling resistance.
 
     Parameters
     ----------
@@ -606,8 +639,9 @@ def road_load(
     mu1 : rolling coefficient [-]
     mu2 : rolling speed coefficient [s m^-1]
     density : air density [kg m^-3]
-    axial_air_speed : air speed along the car's axis [m s^-1]; the car's speed (still
-        air) when omitted
+    axial_air_speed : relative wind along the car's axis, positive from ahead [m s^-1];
+        the car's speed (still air) when omitted
+    lateral_air_speed : relative wind across the car's axis [m s^-1]; 0 in still air
     drag_factor : c_D(beta)/c_D(0) for the current yaw [-]
 
     Returns
@@ -616,8 +650,9 @@ def road_load(
     """
     air_speed = speed if axial_air_speed is None else axial_air_speed
     weight = mass * STANDARD_GRAVITY
-    drag = drag_factor * signed_drag(drag_area, density, air_speed)
-    lift = lift_area * dynamic_pressure(density, air_speed)
+    drag = drag_factor * signed_drag(drag_area, density, air_speed, lateral_air_speed)
+    # q of the whole relative wind, as a sum of squares (no square root at zero air speed)
+    lift = lift_area * 0.5 * density * (air_speed * air_speed + lateral_air_speed * lateral_air_speed)
     rolling = rolling_resistance(
         mu1, mu2, speed, weight_normal_to_road(weight, grade_angle_value), lift
     )

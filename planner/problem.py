@@ -110,23 +110,26 @@ class VehicleModel:
         return self.wind_model is None or self.wind_model.is_calm
 
     def air(self, speed, distance, time, heading_deg, wind=None):
-        """Axial air speed [m s^-1] and drag factor c_D(beta)/c_D(0) [-] at the car.
+        """The relative wind at the car: axial and lateral air speed [m s^-1] and the drag
+        factor c_D(beta)/c_D(0) [-] at its yaw angle.
 
         ``wind`` is the air's (east, north) velocity [m s^-1] where the caller has it
-        already; otherwise the wind model gives it at (distance, time).
+        already; otherwise the wind model gives it at (distance, time).  In calm air the
+        relative wind is the car's speed from straight ahead.
         """
         if self.calm:
-            return speed, 1.0
+            return speed, 0.0, 1.0
         east, north = self.wind_model.velocity(distance, time) if wind is None else wind
         heading = 0.0 if heading_deg is None else heading_deg
-        axial, yaw = physics.relative_wind_from_velocity(speed, heading, east, north)
+        axial, lateral, yaw = physics.relative_wind_from_velocity(speed, heading, east, north)
         factor = 1.0 if self.yaw_factor is None else self.yaw_factor(yaw)
-        return axial, factor
+        return axial, lateral, factor
 
     def road_load(self, speed, grade, distance=0.0, time=0.0, heading_deg=None, wind=None):
         """Drag D, rolling resistance R and weight along the road W_x [N] of this car at
-        ``speed`` [m s^-1] on ``grade`` [rad], in the air at (distance, time)."""
-        axial, factor = self.air(speed, distance, time, heading_deg, wind)
+        ``speed`` [m s^-1] on ``grade`` [rad], in the air at (distance, time): drag and
+        lift on the dynamic pressure of the whole relative wind (eqs. 2.1-2.2)."""
+        axial, lateral, factor = self.air(speed, distance, time, heading_deg, wind)
         return physics.road_load(
             speed,
             grade,
@@ -137,6 +140,7 @@ class VehicleModel:
             mu2=self.car.mu2_s_per_m,
             density=self.density,
             axial_air_speed=axial,
+            lateral_air_speed=lateral,
             drag_factor=factor,
         )
 

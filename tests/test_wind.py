@@ -21,7 +21,7 @@ DENSITY = 1.184
 def axial_drag(model, car_speed, heading_deg, distance_m=0.0, time_s=0.0, drag_factor=None):
     """Drag through the model's wind: relative_wind_from_velocity, then road_load's drag [N]."""
     east, north = model.velocity(distance_m, time_s)
-    axial, yaw = physics.relative_wind_from_velocity(car_speed, heading_deg, east, north)
+    axial, lateral, yaw = physics.relative_wind_from_velocity(car_speed, heading_deg, east, north)
     factor = 1.0 if drag_factor is None else drag_factor(yaw)
     drag, _, _ = physics.road_load(
         car_speed,
@@ -33,6 +33,7 @@ def axial_drag(model, car_speed, heading_deg, distance_m=0.0, time_s=0.0, drag_f
         mu2=0.0001,
         density=DENSITY,
         axial_air_speed=axial,
+        lateral_air_speed=lateral,
         drag_factor=factor,
     )
     return drag, yaw
@@ -50,6 +51,9 @@ def test_headwind_of_8_kph_at_88_kph_adds_about_19_percent_drag():
 
 
 def test_crosswind_changes_drag_as_the_yaw_table_says():
+    """A square crosswind scales the drag by c_D(beta)/c_D(0) times the dynamic pressure
+    of the whole relative wind, (V^2 + w^2) / V^2 (eqs. 2.1-2.2).  Catches a factor at
+    the wrong yaw, or the relative wind's axial component squared in place of q."""
     # A falling drag-yaw characteristic like the solar racer of fig. 2.14.
     factor = physics.YawDragFactor([0.0, 5.0, 10.0, 20.0], [1.0, 0.96, 0.90, 0.80])
     car, wind = 88 * KPH, 8 * KPH
@@ -57,8 +61,11 @@ def test_crosswind_changes_drag_as_the_yaw_table_says():
     # Northbound, wind from the east: it comes from the car's right, square to the road.
     crossed, yaw = axial_drag(ConstantWind(wind, 90.0), car, 0.0, drag_factor=factor)
     assert yaw == pytest.approx(math.atan2(wind, car), rel=1e-12)
-    assert crossed / still == pytest.approx(float(factor(math.atan2(wind, car))), rel=1e-12)
-    assert 0.90 < crossed / still < 0.96  # yaw 5.2 deg: between the 5 and 10 deg rows
+    whole_q = (car**2 + wind**2) / car**2
+    # same axial air speed in both, so the smoothed sign cancels in the ratio
+    assert crossed / still == pytest.approx(float(factor(math.atan2(wind, car))) * whole_q, rel=1e-12)
+    # yaw 5.2 deg: between the 5 and 10 deg rows, and q is 0.83 % above the car's own
+    assert 0.90 * whole_q < crossed / still < 0.96 * whole_q
     # From the left the yaw is mirrored and, the factor being even, the drag the same.
     mirrored, yaw_left = axial_drag(ConstantWind(wind, 270.0), car, 0.0, drag_factor=factor)
     assert yaw_left == pytest.approx(-yaw, rel=1e-12)
