@@ -30,6 +30,7 @@ RANGES = {
     "car_speed": (0.5, 40.0),
     "air_speed": (-40.0, 40.0),
     "axial_air_speed": (-15.0, 45.0),
+    "lateral_air_speed": (-15.0, 15.0),
     "speed_star": (0.0, 0.3),
     "dimensionless_speed_value": (0.0, 0.3),
     "dimensionless_wind": (-0.05, 0.05),
