@@ -39,6 +39,7 @@ import gpxpy.gpx
 import numpy as np
 import pyproj
 import pytest
+from scipy.optimize import brentq
 
 from helpers import PROFILE_COLUMNS, SUMMARY_KEYS, read_profile
 from planner import physics
@@ -473,9 +474,129 @@ def test_crosswind_with_a_falling_yaw_table_is_faster(northbound_road):
     assert yawed.total_time_s < plain.total_time_s * 0.995
     moving = plain.speed_mps > 5.0
     density = wind_scenario(crosswind).environment.density
-    still = physics.signed_drag(CHALLENGER_CAR["drag_area_m2"], density, plain.speed_mps[moving])
-    # without a table a square crosswind has no axial component: the drag is still air's
-    assert np.allclose(plain.drag_n[moving], still, rtol=1e-9)
+    v = plain.speed_mps[moving]
+    # without a table a square crosswind leaves c_D at c_D(0) but adds its own dynamic
+    # pressure: D = c_D A_D rho (V^2 + w^2) / 2 (eqs. 2.1-2.2); 1e-6 covers the smoothed
+    # sign of the axial air speed (4e-7 at 5 m/s)
+    whole = 0.5 * density * CHALLENGER_CAR["drag_area_m2"] * (v**2 + crosswind["wind_speed_mps"] ** 2)
+    np.testing.assert_allclose(plain.drag_n[moving], whole, rtol=1e-6)
+
+
+#: Square crosswind of the closed-form test [m s^-1], from the east across a northbound road.
+SQUARE_CROSSWIND_MPS = 5.0
+#: A yaw table flat at 0.88 from 10 to 30 deg: c_D(beta) is exactly 0.88 c_D(0) at the
+#: 12-28 deg a 5 m/s crosswind makes at 35-85 km/h, so the closed form needs no fit [deg, -].
+PLATEAU_YAW_TABLE = [[0.0, 1.0], [10.0, 0.88], [30.0, 0.88]]
+PLATEAU_FACTOR = 0.88
+PLATEAU_YAW_RANGE_DEG = (12.0, 28.0)
+#: Sub-steps per plan interval of the crosswind re-integration [-].
+CROSSWIND_SUBSTEPS = 8
+
+
+def crosswind_scenario(yaw_table):
+    """The Challenger-class car on 50 Wh and 600 W of constant sun, a lap (the finish
+    speed equals the free start speed), 5 m/s of wind from the east."""
+    car = dict(CHALLENGER_CAR)
+    if yaw_table is not None:
+        car["yaw_drag_table"] = yaw_table
+    return scenario_from_dict({
+        "route": {"builtin": "flat_track"},  # replaced by the northbound road
+        "car": car,
+        "battery": {"capacity_wh": 50.0, "initial_soc": 1.0, "final_soc": 0.0},
+        "solar": {"model": "constant", "power_w": 600.0},
+        "environment": {"wind_speed_mps": SQUARE_CROSSWIND_MPS, "wind_from_deg": 90.0},
+        "race": {"initial_speed_kph": "free", "final_speed_kph": "initial"},
+    })
+
+
+def crosswind_load_n(scenario, factor, speed):
+    """D + R [N] on level road in the square crosswind, by hand: D = c_D(beta) A_D rho
+    (V^2 + w^2) / 2 with c_D(beta) = ``factor`` c_D(0), R = (mu1 + mu2 V) M g."""
+    car = scenario.car
+    drag = factor * car.drag_area_m2 * scenario.environment.density * (speed**2 + SQUARE_CROSSWIND_MPS**2) / 2.0
+    rolling = (car.mu1 + car.mu2_s_per_m * speed) * car.mass_kg * physics.STANDARD_GRAVITY
+    return drag + rolling
+
+
+def crosswind_balance_speed(scenario, factor, length_m):
+    """The constant speed that spends exactly the battery [m s^-1]: the root of
+    (D + R) L / eta_drive + (P_aux - P_sun) L / V = C (brentq)."""
+    car = scenario.car
+
+    def excess(speed):
+        traction = crosswind_load_n(scenario, factor, speed) * length_m / car.drive_efficiency
+        bus = (car.aux_power_w - scenario.solar.power_w) * length_m / speed
+        return traction + bus - scenario.battery.capacity_j
+
+    return brentq(excess, 1.0, 60.0, xtol=1e-12, rtol=1e-14)
+
+
+def crosswind_reintegration(plan, scenario, factor, substeps=CROSSWIND_SUBSTEPS):
+    """Drive the plan's node speeds again in numpy with the hand crosswind load.
+
+    ``v^2`` linear in distance between nodes, an interval's time ``2 ds / (v_a + v_b)``;
+    the motor holds over each plan interval the force that does the work the profile
+    needs there (kinetic energy gained plus the trapezoid of D + R over the sub-steps);
+    battery power ``F V / eta_drive + P_aux - P_sun`` (no regeneration: braking is lost),
+    integrated by the trapezoidal rule in time.
+
+    Returns
+    -------
+    (time [s], final battery energy [J], throughput [J])
+    """
+    car = scenario.car
+    nodes = np.asarray(plan.distance_m, dtype=float)
+    fractions = np.linspace(0.0, 1.0, substeps + 1)[:-1]
+    s = np.r_[(nodes[:-1, None] + np.diff(nodes)[:, None] * fractions[None, :]).ravel(), nodes[-1]]
+    squared = np.interp(s, nodes, np.asarray(plan.speed_mps, dtype=float) ** 2)
+    v = np.sqrt(squared)
+    ds = np.diff(s)
+    dt = 2.0 * ds / (v[1:] + v[:-1])
+    load = crosswind_load_n(scenario, factor, v)
+    work = car.effective_mass_kg * 0.5 * np.diff(squared) + 0.5 * (load[1:] + load[:-1]) * ds
+    force = np.repeat(work.reshape(-1, substeps).sum(axis=1) / np.diff(nodes), substeps)
+    drive = np.maximum(force, 0.0)
+    ends = np.stack([v[:-1], v[1:]], axis=1)
+    power = drive[:, None] * ends / car.drive_efficiency + car.aux_power_w - scenario.solar.power_w
+    used = np.sum(0.5 * (power[:, 0] + power[:, 1]) * dt)
+    throughput = np.sum(0.5 * (np.abs(power[:, 0]) + np.abs(power[:, 1])) * dt)
+    start = scenario.battery.initial_soc * scenario.battery.capacity_j
+    return float(np.sum(dt)), float(start - used), float(throughput)
+
+
+@pytest.mark.parametrize("table", ["no yaw table", "plateau yaw table"])
+def test_square_crosswind_optimum_is_the_closed_form_energy_balance_speed(northbound_road, table):
+    """A square crosswind on a straight level road, constant sun, energy-limited, a lap:
+    the optimum is the constant speed whose energy balance spends the battery, with the
+    drag of eqs. (2.1)-(2.2) on the whole relative wind, D = c_D(beta) A_D rho
+    (V^2 + w^2) / 2.  The plan's time is within 0.05 % of L / V.
+
+    Catches the axial-only reading of q (it ignores a square crosswind: its balance
+    speed is 2.0 % higher here without a table), drag projected by cos(beta) (1.0 %),
+    and a yaw factor the NLP takes at another angle than the physics."""
+    yaw_table = PLATEAU_YAW_TABLE if table == "plateau yaw table" else None
+    factor = PLATEAU_FACTOR if yaw_table else 1.0
+    scenario = crosswind_scenario(yaw_table)
+    route = northbound_road
+    # the premise: the road runs due north (heading 0 deg), so the wind is square to it
+    heading = route.heading_at(np.linspace(0.0, route.length_m, 41))
+    assert np.max(np.minimum(np.abs(heading), np.abs(360.0 - heading))) < 1e-6
+    expected_speed = crosswind_balance_speed(scenario, factor, route.length_m)
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=1000.0))
+    check_plan(plan)
+    # the independent re-integration with the hand crosswind load, 0.1 % as check_plan
+    time_s, energy_j, throughput_j = crosswind_reintegration(plan, scenario, factor)
+    time_error = abs(time_s - plan.total_time_s) / plan.total_time_s
+    energy_error = abs(energy_j - plan.energy_j[-1]) / throughput_j
+    expected_time = route.length_m / expected_speed
+    error = (plan.total_time_s - expected_time) / expected_time
+    print(f"\n{table}: plan {plan.total_time_s:.3f} s, closed form {expected_time:.3f} s ({error:+.2e}) at "
+          f"{expected_speed * 3.6:.3f} km/h; re-integration: time {time_error:.2e}, energy {energy_error:.2e}")
+    assert time_error <= TOLERANCE and energy_error <= TOLERANCE
+    if yaw_table:
+        yaw_deg = np.degrees(np.arctan2(SQUARE_CROSSWIND_MPS, plan.speed_mps))
+        assert PLATEAU_YAW_RANGE_DEG[0] < np.min(yaw_deg) and np.max(yaw_deg) < PLATEAU_YAW_RANGE_DEG[1]
+    assert abs(error) <= 5e-4
 
 
 def test_wind_on_a_route_without_coordinates_is_refused():
