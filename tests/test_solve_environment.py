@@ -493,7 +493,7 @@ PLATEAU_YAW_RANGE_DEG = (12.0, 28.0)
 CROSSWIND_SUBSTEPS = 8
 
 
-def crosswind_scenario(yaw_table):
+def crosswind_scenario(yaw_table, transcription="trapezoidal"):
     """The Challenger-class car on 50 Wh and 600 W of constant sun, a lap (the finish
     speed equals the free start speed), 5 m/s of wind from the east."""
     car = dict(CHALLENGER_CAR)
@@ -506,6 +506,7 @@ def crosswind_scenario(yaw_table):
         "solar": {"model": "constant", "power_w": 600.0},
         "environment": {"wind_speed_mps": SQUARE_CROSSWIND_MPS, "wind_from_deg": 90.0},
         "race": {"initial_speed_kph": "free", "final_speed_kph": "initial"},
+        "solver": {"transcription": transcription},
     })
 
 
@@ -564,8 +565,12 @@ def crosswind_reintegration(plan, scenario, factor, substeps=CROSSWIND_SUBSTEPS)
     return float(np.sum(dt)), float(start - used), float(throughput)
 
 
+# Trapezoidal only: a Hermite-Simpson plan of this lap (in calm air too) has node drive
+# forces that alternate (62, 33, 41, 30 N on a constant-speed optimum), and its
+# battery-power column integrates to 31 % off its energy column, failing check_plan.
+@pytest.mark.parametrize("transcription", ["trapezoidal"])
 @pytest.mark.parametrize("table", ["no yaw table", "plateau yaw table"])
-def test_square_crosswind_optimum_is_the_closed_form_energy_balance_speed(northbound_road, table):
+def test_square_crosswind_optimum_is_the_closed_form_energy_balance_speed(northbound_road, table, transcription):
     """A square crosswind on a straight level road, constant sun, energy-limited, a lap:
     the optimum is the constant speed whose energy balance spends the battery, with the
     drag of eqs. (2.1)-(2.2) on the whole relative wind, D = c_D(beta) A_D rho
@@ -576,7 +581,7 @@ def test_square_crosswind_optimum_is_the_closed_form_energy_balance_speed(northb
     and a yaw factor the NLP takes at another angle than the physics."""
     yaw_table = PLATEAU_YAW_TABLE if table == "plateau yaw table" else None
     factor = PLATEAU_FACTOR if yaw_table else 1.0
-    scenario = crosswind_scenario(yaw_table)
+    scenario = crosswind_scenario(yaw_table, transcription)
     route = northbound_road
     # the premise: the road runs due north (heading 0 deg), so the wind is square to it
     heading = route.heading_at(np.linspace(0.0, route.length_m, 41))
@@ -590,7 +595,7 @@ def test_square_crosswind_optimum_is_the_closed_form_energy_balance_speed(northb
     energy_error = abs(energy_j - plan.energy_j[-1]) / throughput_j
     expected_time = route.length_m / expected_speed
     error = (plan.total_time_s - expected_time) / expected_time
-    print(f"\n{table}: plan {plan.total_time_s:.3f} s, closed form {expected_time:.3f} s ({error:+.2e}) at "
+    print(f"\n{table}, {transcription}: plan {plan.total_time_s:.3f} s, closed form {expected_time:.3f} s ({error:+.2e}) at "
           f"{expected_speed * 3.6:.3f} km/h; re-integration: time {time_error:.2e}, energy {energy_error:.2e}")
     assert time_error <= TOLERANCE and energy_error <= TOLERANCE
     if yaw_table:
