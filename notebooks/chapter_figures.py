@@ -114,8 +114,9 @@ class ChapterCar:
             mu2=self.mu2_s_per_m,
         )
 
-    def road_load(self, speed, grade_angle=0.0, axial_air_speed=None, drag_factor=1.0):
-        """(D, R, W_x) [N] at ``speed`` [m s^-1] by :func:`planner.physics.road_load`."""
+    def road_load(self, speed, grade_angle=0.0, axial_air_speed=None, drag_factor=1.0, lateral_air_speed=0.0):
+        """(D, R, W_x) [N] at ``speed`` [m s^-1] by :func:`planner.physics.road_load`, in
+        a relative wind of ``axial_air_speed`` and ``lateral_air_speed`` [m s^-1]."""
         return physics.road_load(
             speed,
             grade_angle,
@@ -126,6 +127,7 @@ class ChapterCar:
             mu2=self.mu2_s_per_m,
             density=self.density_kg_m3,
             axial_air_speed=axial_air_speed,
+            lateral_air_speed=lateral_air_speed,
             drag_factor=drag_factor,
         )
 
@@ -216,8 +218,9 @@ def yaw_study(speed_mps, car=CHAPTER_CAR, yaw_factor=None):
     """Tractive force with and without the yaw drag factor, fig. 2.15's set-up.
 
     Level road, steady speed, wind 8 km/h from 225 deg, car heading due west.  The drag
-    uses the air speed along the car's axis from :func:`planner.physics.relative_wind`
-    in both cases; the cases differ only in c_D(beta)/c_D(0).
+    takes the dynamic pressure of the whole relative wind from
+    :func:`planner.physics.relative_wind` (eqs. 2.1-2.2) in both cases; the cases differ
+    only in c_D(beta)/c_D(0).
 
     Parameters
     ----------
@@ -227,20 +230,22 @@ def yaw_study(speed_mps, car=CHAPTER_CAR, yaw_factor=None):
 
     Returns
     -------
-    dict of arrays: ``yaw_deg`` [deg], ``axial_air_mps`` [m s^-1], ``factor`` [-],
+    dict of arrays: ``yaw_deg`` [deg], ``axial_air_mps`` and ``lateral_air_mps``
+    [m s^-1], ``factor`` [-],
     ``tractive_yawed_n`` and ``tractive_zero_yaw_n`` [N], ``error_percent``
     (zero-yaw minus yawed, of the yawed) [%]
     """
     if yaw_factor is None:
         yaw_factor = assumed_yaw_factor()
     speed = np.asarray(speed_mps, dtype=float)
-    axial, yaw = physics.relative_wind(speed, YAW_HEADING_DEG, YAW_WIND_SPEED_MPS, YAW_WIND_FROM_DEG)
+    axial, lateral, yaw = physics.relative_wind(speed, YAW_HEADING_DEG, YAW_WIND_SPEED_MPS, YAW_WIND_FROM_DEG)
     factor = yaw_factor(yaw)
-    yawed = physics.steady_tractive_force(*car.road_load(speed, 0.0, axial, factor))
-    zero_yaw = physics.steady_tractive_force(*car.road_load(speed, 0.0, axial, 1.0))
+    yawed = physics.steady_tractive_force(*car.road_load(speed, 0.0, axial, factor, lateral))
+    zero_yaw = physics.steady_tractive_force(*car.road_load(speed, 0.0, axial, 1.0, lateral))
     return {
         "yaw_deg": np.degrees(yaw),
         "axial_air_mps": axial,
+        "lateral_air_mps": lateral,
         "factor": factor,
         "tractive_yawed_n": yawed,
         "tractive_zero_yaw_n": zero_yaw,

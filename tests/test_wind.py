@@ -151,3 +151,31 @@ def test_make_wind_model_from_the_environment(tmp_path):
         make_wind_model(Environment(wind_file=path, wind_speed_mps=3.0))
     with pytest.raises(InputError, match=r"environment\.wind_speed_mps"):
         make_wind_model(Environment(wind_speed_mps=-2.0))
+
+
+def test_figure_2_15_study_takes_the_whole_relative_wind():
+    """Fig. 2.15's set-up (heading 270 deg, 8 km/h from 225 deg): the zero-yaw tractive
+    force of the study is c_D A_D rho |V - w|^2 / 2 + (mu1 + mu2 V) W with the relative
+    wind built by hand from the two vectors.  Catches the figure drawn on the axial
+    component only (0.9 % low at 5 m/s, 0.3 % at 20 m/s)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "notebooks" / "chapter_figures.py"
+    spec = importlib.util.spec_from_file_location("chapter_figures_for_test", path)
+    figures = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = figures  # its dataclasses look their module up there
+    spec.loader.exec_module(figures)
+    car = figures.CHAPTER_CAR
+    speed = np.array([5.0, 20.0, 24.44])
+    study = figures.yaw_study(speed, car)
+    wind = figures.YAW_WIND_SPEED_MPS
+    # car west at V; wind from the south-west blows north-east: relative = car - wind
+    car_e, car_n = -speed, 0.0 * speed
+    wind_e, wind_n = wind * math.sin(math.radians(45.0)), wind * math.cos(math.radians(45.0))
+    relative_squared = (car_e - wind_e) ** 2 + (car_n - wind_n) ** 2
+    drag = car.drag_area_m2 * car.density_kg_m3 * relative_squared / 2.0
+    rolling = (car.mu1 + car.mu2_s_per_m * speed) * car.weight_n
+    # 1e-6: the smoothed sign of the axial air speed errs by 1e-6 of the drag at 6.6 m/s
+    np.testing.assert_allclose(study["tractive_zero_yaw_n"], drag + rolling, rtol=1e-6)
