@@ -261,3 +261,28 @@ def test_air_speed_over_the_array_is_the_whole_relative_wind():
         losses.air_speed_over_array,
         {"axial_air_speed": rng.uniform(-10.0, 40.0, 10), "lateral_air_speed": rng.uniform(-10.0, 10.0, 10)},
     )
+
+
+def test_the_nlp_terms_have_the_derivatives_ipopt_needs():
+    """CasADi's derivatives of the terms an NLP would use, against the analytic ones:
+    d(V_oc I)/dP = 1 / sqrt(1 - 4 R P / V_oc^2) (1 at R = 0), the open-circuit voltage's
+    slope equal to monotone_cubic's derivative, d P_drive / dF = V + 2 k F.  Catches a
+    term that evaluates right but differentiates wrong (a stale slope table, a floor
+    written with fmax)."""
+    p, v, r = ca.SX.sym("p"), ca.SX.sym("v"), ca.SX.sym("r")
+    slope = ca.Function("d", [p, v, r], [ca.jacobian(losses.battery_chemical_power(p, v, r), p)])
+    for power, resistance in ((1000.0, R_PACK), (-3000.0, R_PACK), (3000.0, 0.0)):
+        expected = 1.0 / math.sqrt(1.0 - 4.0 * resistance * power / V_OC**2)
+        assert float(slope(power, V_OC, resistance)) == pytest.approx(expected, rel=1e-12)
+    ocv = losses.OpenCircuitVoltage(OCV_SOC, OCV_VOLTS)
+    soc = ca.SX.sym("soc")
+    d_ocv = ca.Function("d_ocv", [soc], [ca.jacobian(ocv(soc), soc)])
+    points = np.linspace(0.01, 0.99, 50)
+    _, reference = monotone_cubic(OCV_SOC, OCV_VOLTS, points)
+    np.testing.assert_allclose([float(d_ocv(x)) for x in points], reference, rtol=1e-10)
+    f = ca.SX.sym("f")
+    d_drive = ca.Function("d_drive", [v, f], [ca.jacobian(losses.motor_drive_power(v, f, *MOTOR), f)])
+    assert float(d_drive(20.0, 100.0)) == pytest.approx(20.0 + 2.0 * MOTOR[3] * 100.0, rel=1e-14)
+    d_regen = ca.Function("d_regen", [v, f], [ca.jacobian(losses.motor_regen_power(v, f, *MOTOR), f)])
+    crossing = (MOTOR[0] + MOTOR[1] * 20.0 + MOTOR[2] * 400.0) / 20.0  # F V = P_loss, nearly
+    assert np.isfinite(float(d_regen(20.0, crossing)))
