@@ -244,8 +244,11 @@ def signed_drag(drag_area, density, axial_air_speed, lateral_air_speed=0.0):
     ``s(V_x) = V_x / sqrt(V_x^2 + eps^2)`` with ``eps =`` :data:`AIR_SPEED_SMOOTHING`
     (0.01 m/s), so the expression is differentiable everywhere and needs no square root
     of the air speed: its relative error is ``eps^2 / (2 V_x^2)``, 5e-5 at 1 m/s of
-    axial air speed and 1e-7 at 20 m/s.  The drag factor ``c_D(beta) / c_D(0)`` is the
-    caller's (see :func:`road_load`).
+    axial air speed and 1e-7 at 20 m/s.  Where the relative wind is square to the car
+    (``V_x = 0``: the car as fast as the tailwind's component along the road) the drag
+    passes through zero within +-eps, with the slope ``c_D A_D rho V_y^2 / (2 eps)``
+    there (147 N per m/s for 5 m/s across a c_D A_D of 0.1 m^2).  The drag factor
+    ``c_D(beta) / c_D(0)`` is the caller's (see :func:`road_load`).
 
     Parameters
     ----------
