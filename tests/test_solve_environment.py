@@ -604,6 +604,34 @@ def test_square_crosswind_optimum_is_the_closed_form_energy_balance_speed(northb
     assert abs(error) <= 5e-4
 
 
+def test_standing_start_in_a_quartering_tailwind_is_pushed_then_held_back(northbound_road):
+    """From rest in 8 m/s of wind from 150 deg (behind and to the right of a northbound
+    car): until the car is as fast as the tailwind's 6.93 m/s along the road the relative
+    wind comes from behind and pushes it; beyond, it holds it back.  The plan's drag at
+    every node is c_D A_D rho (V_x^2 + V_y^2) / 2 with the sign of V_x = V - 8 cos 30
+    deg and V_y = 8 sin 30 deg, and the NLP solves through the sign change.  Catches a
+    drag that always retards, or an NLP that stalls where the relative wind turns."""
+    wind, from_deg = 8.0, 150.0
+    scenario = scenario_from_dict({
+        "route": {"builtin": "flat_track"},  # replaced by the northbound road
+        "car": dict(CHALLENGER_CAR),
+        "battery": {"capacity_wh": 50.0, "initial_soc": 1.0, "final_soc": 0.0},
+        "solar": {"model": "constant", "power_w": 600.0},
+        "environment": {"wind_speed_mps": wind, "wind_from_deg": from_deg},
+        "race": {"initial_speed_kph": 0.0, "final_speed_kph": "free"},
+    })
+    plan = solve(scenario, northbound_road, SolveOptions(quiet=True, step_m=1000.0))
+    check_plan(plan)
+    axial = plan.speed_mps - wind * np.cos(np.radians(180.0 - from_deg))
+    lateral = wind * np.sin(np.radians(180.0 - from_deg))
+    whole = 0.5 * scenario.environment.density * CHALLENGER_CAR["drag_area_m2"] * (axial**2 + lateral**2)
+    # beyond 1 m/s of axial air speed the smoothed sign errs by at most 5e-5
+    clear = np.abs(axial) > 1.0
+    np.testing.assert_allclose(plan.drag_n[clear], np.sign(axial[clear]) * whole[clear], rtol=1e-4)
+    assert plan.drag_n[0] < 0.0 and np.any(axial > 0.0)
+    assert plan.speed_mps[-1] > 10.0
+
+
 def test_wind_on_a_route_without_coordinates_is_refused():
     s = np.linspace(0.0, 30_000.0, 301)
     route = Route.from_arrays(s, np.full_like(s, 600.0))
