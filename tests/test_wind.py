@@ -21,7 +21,7 @@ DENSITY = 1.184
 def axial_drag(model, car_speed, heading_deg, distance_m=0.0, time_s=0.0, drag_factor=None):
     """Drag through the model's wind: relative_wind_from_velocity, then road_load's drag [N]."""
     east, north = model.velocity(distance_m, time_s)
-    axial, yaw = physics.relative_wind_from_velocity(car_speed, heading_deg, east, north)
+    axial, lateral, yaw = physics.relative_wind_from_velocity(car_speed, heading_deg, east, north)
     factor = 1.0 if drag_factor is None else drag_factor(yaw)
     drag, _, _ = physics.road_load(
         car_speed,
@@ -33,6 +33,7 @@ def axial_drag(model, car_speed, heading_deg, distance_m=0.0, time_s=0.0, drag_f
         mu2=0.0001,
         density=DENSITY,
         axial_air_speed=axial,
+        lateral_air_speed=lateral,
         drag_factor=factor,
     )
     return drag, yaw
@@ -50,6 +51,9 @@ def test_headwind_of_8_kph_at_88_kph_adds_about_19_percent_drag():
 
 
 def test_crosswind_changes_drag_as_the_yaw_table_says():
+    """A square crosswind scales the drag by c_D(beta)/c_D(0) times the dynamic pressure
+    of the whole relative wind, (V^2 + w^2) / V^2 (eqs. 2.1-2.2).  Catches a factor at
+    the wrong yaw, or the relative wind's axial component squared in place of q."""
     # A falling drag-yaw characteristic like the solar racer of fig. 2.14.
     factor = physics.YawDragFactor([0.0, 5.0, 10.0, 20.0], [1.0, 0.96, 0.90, 0.80])
     car, wind = 88 * KPH, 8 * KPH
@@ -57,8 +61,11 @@ def test_crosswind_changes_drag_as_the_yaw_table_says():
     # Northbound, wind from the east: it comes from the car's right, square to the road.
     crossed, yaw = axial_drag(ConstantWind(wind, 90.0), car, 0.0, drag_factor=factor)
     assert yaw == pytest.approx(math.atan2(wind, car), rel=1e-12)
-    assert crossed / still == pytest.approx(float(factor(math.atan2(wind, car))), rel=1e-12)
-    assert 0.90 < crossed / still < 0.96  # yaw 5.2 deg: between the 5 and 10 deg rows
+    whole_q = (car**2 + wind**2) / car**2
+    # same axial air speed in both, so the smoothed sign cancels in the ratio
+    assert crossed / still == pytest.approx(float(factor(math.atan2(wind, car))) * whole_q, rel=1e-12)
+    # yaw 5.2 deg: between the 5 and 10 deg rows, and q is 0.83 % above the car's own
+    assert 0.90 * whole_q < crossed / still < 0.96 * whole_q
     # From the left the yaw is mirrored and, the factor being even, the drag the same.
     mirrored, yaw_left = axial_drag(ConstantWind(wind, 270.0), car, 0.0, drag_factor=factor)
     assert yaw_left == pytest.approx(-yaw, rel=1e-12)
@@ -144,3 +151,31 @@ def test_make_wind_model_from_the_environment(tmp_path):
         make_wind_model(Environment(wind_file=path, wind_speed_mps=3.0))
     with pytest.raises(InputError, match=r"environment\.wind_speed_mps"):
         make_wind_model(Environment(wind_speed_mps=-2.0))
+
+
+def test_figure_2_15_study_takes_the_whole_relative_wind():
+    """Fig. 2.15's set-up (heading 270 deg, 8 km/h from 225 deg): the zero-yaw tractive
+    force of the study is c_D A_D rho |V - w|^2 / 2 + (mu1 + mu2 V) W with the relative
+    wind built by hand from the two vectors.  Catches the figure drawn on the axial
+    component only (0.9 % low at 5 m/s, 0.3 % at 20 m/s)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "notebooks" / "chapter_figures.py"
+    spec = importlib.util.spec_from_file_location("chapter_figures_for_test", path)
+    figures = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = figures  # its dataclasses look their module up there
+    spec.loader.exec_module(figures)
+    car = figures.CHAPTER_CAR
+    speed = np.array([5.0, 20.0, 24.44])
+    study = figures.yaw_study(speed, car)
+    wind = figures.YAW_WIND_SPEED_MPS
+    # car west at V; wind from the south-west blows north-east: relative = car - wind
+    car_e, car_n = -speed, 0.0 * speed
+    wind_e, wind_n = wind * math.sin(math.radians(45.0)), wind * math.cos(math.radians(45.0))
+    relative_squared = (car_e - wind_e) ** 2 + (car_n - wind_n) ** 2
+    drag = car.drag_area_m2 * car.density_kg_m3 * relative_squared / 2.0
+    rolling = (car.mu1 + car.mu2_s_per_m * speed) * car.weight_n
+    # 1e-6: the smoothed sign of the axial air speed errs by 1e-6 of the drag at 6.6 m/s
+    np.testing.assert_allclose(study["tractive_zero_yaw_n"], drag + rolling, rtol=1e-6)
