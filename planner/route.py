@@ -510,14 +510,29 @@ def load_builtin_route(name: str, smoothing_m=None) -> Route:
     ------
     InputError : no built-in route has that name (the message lists those available)
     """
-    files = _builtin_files()
+    path = find_builtin_route(name)
+    if path is not None:
+        route = load_route(path, smoothing_m=smoothing_m, name=path.stem)
+        return dataclasses.replace(route, source=f"builtin:{path.stem}")
+    available = ", ".join(builtin_route_names()) or "none"
+    raise InputError(
+        f"{builtin_routes_dir()}: there is no built-in route named '{str(name).strip()}'; "
+        f"the built-in routes are {available}."
+    )
+
+
+def builtin_route_names() -> list[str]:
+    """Names of the routes shipped in ``routes/`` (file names without extension)."""
+    return [path.stem for path in _builtin_files()]
+
+
+def find_builtin_route(name: str) -> Path | None:
+    """The file of the built-in route ``name`` (with or without extension), or None."""
     wanted = str(name).strip()
-    for path in files:
+    for path in _builtin_files():
         if wanted in (path.stem, path.name):
-            route = load_route(path, smoothing_m=smoothing_m, name=path.stem)
-            return dataclasses.replace(route, source=f"builtin:{path.stem}")
-    available = ", ".join(p.stem for p in files) or "none"
-    raise InputError(f"There is no built-in route named '{wanted}'; available: {available}.")
+            return path
+    return None
 
 
 # --------------------------------------------------------------------------------------

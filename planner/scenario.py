@@ -97,15 +97,17 @@ class RouteConfig:
 
 @dataclass
 class Car:
-    mass_kg: float = 338.0
+    """The car; the first five fields are required in a scenario file, the rest optional."""
+
+    mass_kg: float                    # total mass with driver, M [kg]
+    drag_area_m2: float               # c_D A_D [m^2]
+    mu1: float                        # rolling coefficient [-]
+    drive_efficiency: float           # battery -> wheel while driving [-]
+    max_drive_power_w: float          # at the wheel [W]
     effective_mass_ratio: float = 1.05
-    drag_area_m2: float = 0.11
     lift_area_m2: float = 0.0
-    mu1: float = 0.004
     mu2_s_per_m: float = 0.0001
-    drive_efficiency: float = 0.90
     regen_efficiency: float = 0.0
-    max_drive_power_w: float = 5000.0
     max_drive_force_n: float = 1000.0
     max_regen_force_n: float = 0.0
     max_brake_force_n: float = 3000.0
@@ -122,7 +124,9 @@ class Car:
 
 @dataclass
 class Battery:
-    capacity_wh: float = 5000.0
+    """The battery; ``capacity_wh`` is required in a scenario file."""
+
+    capacity_wh: float                # usable capacity [Wh]
     initial_soc: float = 1.0
     min_soc: float = 0.0
     max_soc: float = 1.0
@@ -136,10 +140,12 @@ class Battery:
 
 @dataclass
 class Solar:
-    model: str = "constant"           # "constant" | "clear-sky" | "table"
-    power_w: float = 800.0            # constant: power into the battery bus [W]
-    array_area_m2: float = 4.0        # clear-sky / irradiance table
-    array_efficiency: float = 0.24    # array and MPPT, irradiance -> bus [-]
+    """The sun model; ``model`` and the keys it needs are required, the others are None."""
+
+    model: str                        # "constant" | "clear-sky" | "table"
+    power_w: float | None = None      # constant: power into the battery bus [W]
+    array_area_m2: float | None = None    # clear-sky / irradiance table [m^2]
+    array_efficiency: float | None = None  # array and MPPT, irradiance -> bus [-]
     array_tilt_deg: float = 0.0       # tilt of the array from horizontal while driving [deg]
     file: Path | None = None          # table: forecast CSV
 
@@ -193,14 +199,21 @@ class SolverOptions:
 
 @dataclass
 class Scenario:
-    route: RouteConfig = field(default_factory=RouteConfig)
-    car: Car = field(default_factory=Car)
-    battery: Battery = field(default_factory=Battery)
-    solar: Solar = field(default_factory=Solar)
+    """A whole, validated scenario.
+
+    ``given`` holds the dotted keys the file (or an override) stated; every other value
+    is its documented default (``planner check`` marks those).
+    """
+
+    route: RouteConfig
+    car: Car
+    battery: Battery
+    solar: Solar
     environment: Environment = field(default_factory=Environment)
     race: Race = field(default_factory=Race)
     solver: SolverOptions = field(default_factory=SolverOptions)
     source: Path | None = None                # the TOML file this came from
+    given: frozenset[str] = frozenset()       # dotted keys stated in the file or overrides
 
 
 # ======================================================================================
@@ -235,6 +248,22 @@ _AT_LEAST_ONE = _Interval(low=1.0, low_closed=True)
 _TILT = _Interval(0.0, 90.0, True, True)
 _DIRECTION = _Interval(0.0, 360.0, True, True)
 _YAW = _Interval(0.0, 180.0, True, True)
+#: A car's numbers beyond these are mistakes (a typo, a unit), not cars; the bounds keep
+#: every later computation and message within sensible magnitudes.
+_MASS = _Interval(0.0, 1e5, False, True)                 # kg
+_AREA = _Interval(0.0, 100.0, False, True)               # m^2
+_COEFFICIENT = _Interval(0.0, 10.0, False, True)         # c_D
+_LIFT_AREA = _Interval(-100.0, 100.0, True, True)        # m^2
+_LIFT_COEFFICIENT = _Interval(-10.0, 10.0, True, True)   # c_L
+_POWER = _Interval(0.0, 1e8, True, True)                 # W
+_FORCE = _Interval(0.0, 1e7, True, True)                 # N
+#: Below 1 Wh the battery's bounds and the re-simulation's rounding are of one size.
+_CAPACITY = _Interval(1.0, 1e8, True, True)              # Wh
+#: IPOPT's tolerance: looser than 1e-4 the plan is not an optimum worth the name (and
+#: the re-simulation refuses it round after round); tighter than 1e-12 is below rounding.
+_SOLVER_TOLERANCE = _Interval(1e-12, 1e-4, True, True)
+#: IPOPT's iteration limit: the default 3000 is reached only by problems that fail anyway.
+_ITERATIONS = _Interval(1.0, 20000.0, True, True)
 
 
 @dataclass(frozen=True)
@@ -259,26 +288,26 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "smoothing_m": _Key("number", _NON_NEGATIVE, unit="m"),
     },
     "car": {
-        "mass_kg": _Key("number", _POSITIVE, unit="kg"),
-        "effective_mass_ratio": _Key("number", _AT_LEAST_ONE),
-        "drag_area_m2": _Key("number", _POSITIVE, unit="m^2"),
-        "drag_coefficient": _Key("number", _POSITIVE),
-        "frontal_area_m2": _Key("number", _POSITIVE, unit="m^2"),
-        "lift_area_m2": _Key("number", _ANY, unit="m^2"),
-        "lift_coefficient": _Key("number", _ANY),
+        "mass_kg": _Key("number", _MASS, unit="kg"),
+        "effective_mass_ratio": _Key("number", _Interval(1.0, 10.0, True, True)),
+        "drag_area_m2": _Key("number", _AREA, unit="m^2"),
+        "drag_coefficient": _Key("number", _COEFFICIENT),
+        "frontal_area_m2": _Key("number", _AREA, unit="m^2"),
+        "lift_area_m2": _Key("number", _LIFT_AREA, unit="m^2"),
+        "lift_coefficient": _Key("number", _LIFT_COEFFICIENT),
         "mu1": _Key("number", _FRACTION),
         "mu2_s_per_m": _Key("number", _NON_NEGATIVE, unit="s/m"),
         "drive_efficiency": _Key("number", _EFFICIENCY),
         "regen_efficiency": _Key("number", _FRACTION),
-        "max_drive_power_w": _Key("number", _NON_NEGATIVE, unit="W"),
-        "max_drive_force_n": _Key("number", _NON_NEGATIVE, unit="N"),
-        "max_regen_force_n": _Key("number", _NON_NEGATIVE, unit="N"),
-        "max_brake_force_n": _Key("number", _NON_NEGATIVE, unit="N"),
-        "aux_power_w": _Key("number", _NON_NEGATIVE, unit="W"),
+        "max_drive_power_w": _Key("number", _POWER, unit="W"),
+        "max_drive_force_n": _Key("number", _FORCE, unit="N"),
+        "max_regen_force_n": _Key("number", _FORCE, unit="N"),
+        "max_brake_force_n": _Key("number", _FORCE, unit="N"),
+        "aux_power_w": _Key("number", _POWER, unit="W"),
         "yaw_drag_table": _Key("yaw_table"),
     },
     "battery": {
-        "capacity_wh": _Key("number", _POSITIVE, unit="Wh"),
+        "capacity_wh": _Key("number", _CAPACITY, unit="Wh"),
         "initial_soc": _Key("number", _FRACTION),
         "min_soc": _Key("number", _FRACTION),
         "max_soc": _Key("number", _FRACTION),
@@ -286,8 +315,8 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
     },
     "solar": {
         "model": _Key("choice", choices=_SOLAR_MODELS),
-        "power_w": _Key("number", _NON_NEGATIVE, unit="W"),
-        "array_area_m2": _Key("number", _NON_NEGATIVE, unit="m^2"),
+        "power_w": _Key("number", _POWER, unit="W"),
+        "array_area_m2": _Key("number", _Interval(0.0, 1000.0, False, True), unit="m^2"),
         "array_efficiency": _Key("number", _EFFICIENCY),
         "array_tilt_deg": _Key("number", _TILT, unit="deg"),
         "file": _Key("path"),
@@ -296,7 +325,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "air_density_kg_m3": _Key("number", _POSITIVE, unit="kg/m^3"),
         "air_pressure_pa": _Key("number", _POSITIVE, unit="Pa"),
         "air_temperature_k": _Key("number", _POSITIVE, unit="K"),
-        "wind_speed_mps": _Key("number", _NON_NEGATIVE, unit="m/s"),
+        "wind_speed_mps": _Key("number", _Interval(0.0, 100.0, True, True), unit="m/s"),
         "wind_from_deg": _Key("number", _DIRECTION, unit="deg"),
         "wind_file": _Key("path"),
     },
@@ -313,8 +342,8 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
     },
     "solver": {
         "transcription": _Key("choice", choices=_TRANSCRIPTIONS),
-        "max_iterations": _Key("integer", _AT_LEAST_ONE),
-        "tolerance": _Key("number", _POSITIVE),
+        "max_iterations": _Key("integer", _ITERATIONS),
+        "tolerance": _Key("number", _SOLVER_TOLERANCE),
         "global_guess": _Key("bool"),
     },
 }
@@ -324,6 +353,36 @@ _STOP_KEYS: dict[str, _Key] = {
     "distance_km": _Key("number", _POSITIVE, unit="km"),
     "minutes": _Key("number", _POSITIVE, unit="min"),
     "name": _Key("string"),
+}
+
+#: Keys every scenario must state, with what to give (INTERFACE.md).  ``car.drag_area_m2``
+#: may be given as ``car.drag_coefficient`` with ``car.frontal_area_m2``.
+_REQUIRED: dict[str, str] = {
+    "car.mass_kg": "the total mass with driver, in kg",
+    "car.drag_area_m2": "c_D A_D in m^2, or car.drag_coefficient with car.frontal_area_m2",
+    "car.mu1": "the rolling-resistance coefficient",
+    "car.drive_efficiency": "battery to wheel while driving, in (0, 1]",
+    "car.max_drive_power_w": "the motor's largest power at the wheel, in W",
+    "battery.capacity_wh": "the usable capacity, in Wh",
+    "solar.model": '"constant", "clear-sky" or "table"',
+}
+
+#: The [solar] keys each sun model needs, and those it takes optionally.
+_SOLAR_NEEDS: dict[str, tuple[str, ...]] = {
+    "constant": ("power_w",),
+    "clear-sky": ("array_area_m2", "array_efficiency"),
+    "table": ("file", "array_area_m2", "array_efficiency"),
+}
+_SOLAR_TAKES: dict[str, tuple[str, ...]] = {
+    "constant": (),
+    "clear-sky": ("array_tilt_deg",),
+    "table": (),
+}
+_SOLAR_KEY_MEANING: dict[str, str] = {
+    "power_w": "the array's power into the battery bus, in W",
+    "array_area_m2": "the array's area, in m^2",
+    "array_efficiency": "irradiance to battery bus, in (0, 1]",
+    "file": "the irradiance table, a CSV file",
 }
 
 #: Overriding the key on the left drops these keys when they come from the file: the
@@ -770,6 +829,13 @@ def _apply_overrides(
                 sections.get(other_section, {}).pop(other_name, None)
         sections.setdefault(section, {})[name] = value
         origins[key] = " (from --set)" if written.startswith("--set") else " (from overrides)"
+    model = sections.get("solar", {}).get("model")
+    if "solar.model" in origins and model in _SOLAR_NEEDS:
+        # another sun model: the file's keys of the previous one no longer apply
+        kept = set(_SOLAR_NEEDS[model]) | set(_SOLAR_TAKES[model]) | {"model"}
+        for name in list(sections["solar"]):
+            if name not in kept and f"solar.{name}" not in origins:
+                del sections["solar"][name]
     return origins
 
 
@@ -792,6 +858,15 @@ def _build_route(reader: _Reader, values: dict[str, Any]) -> RouteConfig:
         reader.fail(
             f"[route] has {what}; give exactly one, a CSV/GPX file or the name of a built-in route"
         )
+    if "builtin" in values:
+        from .route import builtin_route_names, find_builtin_route
+
+        if find_builtin_route(values["builtin"]) is None:
+            available = ", ".join(builtin_route_names()) or "none"
+            reader.fail(
+                f"{reader.name('route.builtin', values['builtin'])} is not a built-in route; "
+                f"the built-in routes are {available}"
+            )
     return RouteConfig(**values)
 
 
@@ -850,12 +925,7 @@ def _build_battery(reader: _Reader, raw: dict[str, Any], values: dict[str, Any])
 
 
 def _build_solar(reader: _Reader, values: dict[str, Any]) -> Solar:
-    solar = Solar(**values)
-    if solar.model == "table" and solar.file is None:
-        reader.fail(
-            'solar.model = "table" needs solar.file, the irradiance table, which is not given'
-        )
-    return solar
+    return Solar(**values)
 
 
 def _build_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, Any]) -> Environment:
@@ -889,6 +959,16 @@ def _build_race(reader: _Reader, raw: dict[str, Any], values: dict[str, Any]) ->
             f"{reader.name('race.max_speed_kph', raw.get('max_speed_kph', race.max_speed_kph))} "
             f"is below race.min_speed_kph = {least}; it must lie in [{least}, inf)"
         )
+    if race.driving_window is not None:
+        opening, closing = (int(h) * 60 + int(m) for h, m in (c.split(":") for c in race.driving_window))
+        for index, stop in enumerate(race.control_stops):
+            if stop.minutes >= closing - opening:
+                name = f" ({stop.name})" if stop.name else ""
+                reader.fail(
+                    f"race.control_stops[{index}]{name} lasts {_number_text(stop.minutes)} minutes, "
+                    f"not less than the {closing - opening} minutes of race.driving_window; "
+                    "a stop is served within one day"
+                )
     for key in ("initial_speed_kph", "final_speed_kph"):
         speed = getattr(race, key)
         if not isinstance(speed, str) and speed > race.max_speed_kph:
@@ -915,6 +995,109 @@ def _require_clock(reader: _Reader, race: Race, raw_start: Any, needed_by: str) 
         )
 
 
+def _check_lift(reader: _Reader, scenario: Scenario, raw_car: dict[str, Any]) -> None:
+    """Refuse lift that carries the car's whole weight within the speeds it can drive.
+
+    The normal load is ``W cos(alpha) - L``; where lift reaches the weight, rolling
+    resistance turns negative and the model has no meaning (the tyres leave the road).
+    The speed range is up to ``race.max_speed_kph`` or the car's top speed on the level,
+    whichever is lower, plus any constant headwind.
+    """
+    from .limits import top_speed_bound_mps
+    from .physics import STANDARD_GRAVITY
+    from .text import readable
+
+    car, density = scenario.car, scenario.environment.density
+    if car.lift_area_m2 <= 0.0:
+        return
+    limit_mps = scenario.race.max_speed_kph / 3.6
+    top_mps = top_speed_bound_mps(car.max_drive_power_w, car.drag_area_m2, density, car.mass_kg)
+    speed_mps = min(limit_mps, top_mps)
+    where = "race.max_speed_kph" if limit_mps <= top_mps else "the car's top speed on the level"
+    air_mps = speed_mps + scenario.environment.wind_speed_mps
+    lift_n = car.lift_area_m2 * 0.5 * density * air_mps**2
+    weight_n = car.mass_kg * STANDARD_GRAVITY
+    if lift_n < weight_n:
+        return
+    key = "lift_area_m2" if "lift_area_m2" in raw_car else "lift_coefficient"
+    largest = weight_n / (0.5 * density * air_mps**2)
+    reader.fail(
+        f"{reader.name(f'car.{key}', raw_car[key])} lifts {readable(lift_n)} N at "
+        f"{readable(speed_mps * 3.6)} km/h ({where}), at least the car's weight of "
+        f"{readable(weight_n)} N, so the tyres would leave the road; "
+        f"car.lift_area_m2 must stay below {readable(largest, 3)} m^2"
+    )
+
+
+def _given_keys(sections: dict[str, dict]) -> set[str]:
+    """The dotted keys a scenario states, with the alternative forms counted as given."""
+    given = {f"{section}.{key}" for section, table in sections.items() for key in table}
+    if "car.drag_coefficient" in given:
+        given.add("car.drag_area_m2")
+    if "car.lift_coefficient" in given:
+        given.add("car.lift_area_m2")
+    if "environment.air_pressure_pa" in given or "environment.air_temperature_k" in given:
+        given.add("environment.air_density_kg_m3")
+    return given
+
+
+def _check_required(reader: _Reader, given: set[str], solar_model: str | None) -> None:
+    """Every required key, and every key the chosen sun model needs, must be stated."""
+    missing = [(key, meaning) for key, meaning in _REQUIRED.items() if key not in given]
+    if solar_model in _SOLAR_NEEDS:
+        missing += [
+            (f"solar.{key}", _SOLAR_KEY_MEANING[key])
+            for key in _SOLAR_NEEDS[solar_model]
+            if f"solar.{key}" not in given
+        ]
+    if not missing:
+        return
+    def why(key: str) -> str:
+        if key.startswith("solar.") and key != "solar.model":
+            return f' (solar.model = "{solar_model}" needs it)'
+        return ""
+
+    if len(missing) == 1:
+        key, meaning = missing[0]
+        reader.fail(f"{key}{why(key)} is required and not given; give {meaning}")
+    listed = "; ".join(f"{key}{why(key)}: {meaning}" for key, meaning in missing)
+    reader.fail(f"{len(missing)} required keys are not given ({listed})")
+
+
+def _check_applicable(reader: _Reader, raw: dict[str, dict], solar_model: str) -> None:
+    """A key that the chosen models do not use is an error, not silently ignored."""
+    solar = raw["solar"]
+    taken = set(_SOLAR_NEEDS[solar_model]) | set(_SOLAR_TAKES[solar_model]) | {"model"}
+    for key in solar:
+        if key not in taken:
+            uses = ", ".join(_SOLAR_NEEDS[solar_model] + _SOLAR_TAKES[solar_model])
+            reader.fail(
+                f'{reader.name(f"solar.{key}", solar[key])} does not apply to solar.model = '
+                f'"{solar_model}", which takes {uses}; remove it'
+            )
+    race = raw["race"]
+    multiday = "driving_window" in race or "control_stops" in race
+    for key in ("charge_while_stopped", "stationary_tilt_deg"):
+        if key in race and not multiday:
+            reader.fail(
+                f"{reader.name(f'race.{key}', race[key])} applies only to races with stops "
+                "(race.driving_window or race.control_stops), and this one has none; remove it"
+            )
+    if "stationary_tilt_deg" in race and solar_model != "clear-sky":
+        reader.fail(
+            f"{reader.name('race.stationary_tilt_deg', race['stationary_tilt_deg'])} applies only "
+            f'to solar.model = "clear-sky" (the parked array turned to the sun), not "{solar_model}"; remove it'
+        )
+    environment = raw["environment"]
+    if "wind_file" in environment:
+        for key in ("wind_speed_mps", "wind_from_deg"):
+            if key in environment:
+                reader.fail(
+                    f"{reader.name(f'environment.{key}', environment[key])} and "
+                    "environment.wind_file are both given; give the wind as a constant or as a file"
+                )
+
+
 def _build(data: Any, reader: _Reader, overrides: list[str] | dict | None) -> Scenario:
     sections = _check_sections(reader, data)
     if overrides:
@@ -922,6 +1105,10 @@ def _build(data: Any, reader: _Reader, overrides: list[str] | dict | None) -> Sc
     _check_keys(reader, sections)
     values = {section: _read_section(reader, sections, section) for section in _SCHEMA}
     raw = {section: sections.get(section, {}) for section in _SCHEMA}
+    given = _given_keys(sections)
+    _build_route(reader, values["route"])
+    _check_required(reader, given, values["solar"].get("model"))
+    _check_applicable(reader, raw, values["solar"]["model"])
     scenario = Scenario(
         route=_build_route(reader, values["route"]),
         car=_build_car(reader, raw["car"], values["car"]),
@@ -930,7 +1117,9 @@ def _build(data: Any, reader: _Reader, overrides: list[str] | dict | None) -> Sc
         environment=_build_environment(reader, raw["environment"], values["environment"]),
         race=_build_race(reader, raw["race"], values["race"]),
         solver=SolverOptions(**values["solver"]),
+        given=frozenset(given),
     )
+    _check_lift(reader, scenario, raw["car"])
     if scenario.solar.model == "clear-sky":
         _require_clock(reader, scenario.race, raw["race"].get("start"), 'solar.model = "clear-sky"')
     if scenario.race.driving_window is not None:
@@ -952,7 +1141,7 @@ def _read_toml(path: Path, label: str) -> dict:
     except OSError as error:
         raise InputError(f"{label}: cannot be read ({error.strerror or error}).") from None
     try:
-        text = content.decode("utf-8")
+        text = content.decode("utf-8-sig")  # a byte-order mark, as some editors write, is fine
     except UnicodeDecodeError as error:
         line = content[: error.start].count(b"\n") + 1
         message = f"{label} line {line}: not valid TOML (the file is not UTF-8 text)."
@@ -1058,12 +1247,25 @@ def _speed_text(speed: float | str) -> str:
     return speed if isinstance(speed, str) else _quantity(speed, "km/h")
 
 
-def _describe_route(route: RouteConfig) -> list[str]:
+class _Marks:
+    """Appends " (default)" to what a scenario did not state."""
+
+    def __init__(self, given: frozenset[str]):
+        self.given = given
+
+    def __call__(self, key: str) -> str:
+        return "" if key in self.given else " (default)"
+
+
+def _describe_route(route: RouteConfig, mark: _Marks) -> list[str]:
     where = f"file {route.file}" if route.file is not None else f'builtin "{route.builtin}"'
     smoothing = "importer default"
     if route.smoothing_m is not None:
         smoothing = _quantity(route.smoothing_m, "m")
-    return [f"route: {where}, step {_quantity(route.step_m, 'm')}, elevation smoothing {smoothing}"]
+    return [
+        f"route: {where}, step {_quantity(route.step_m, 'm')}{mark('route.step_m')}, "
+        f"elevation smoothing {smoothing}"
+    ]
 
 
 _DESCRIBED_CAR_KEYS = (
@@ -1073,65 +1275,78 @@ _DESCRIBED_CAR_KEYS = (
 )
 
 
-def _describe_car(car: Car) -> list[str]:
+def _describe_car(car: Car, mark: _Marks) -> list[str]:
     units = {key: spec.unit for key, spec in _SCHEMA["car"].items()}
     lines = []
     for key in _DESCRIBED_CAR_KEYS:
-        lines.append(f"car.{key} = {_quantity(getattr(car, key), units[key])}")
+        lines.append(f"car.{key} = {_quantity(getattr(car, key), units[key])}{mark(f'car.{key}')}")
     lines[0] += f" (M_e = {_quantity(car.effective_mass_kg, 'kg')})"
+    if "car.drag_coefficient" in mark.given:
+        lines[2] += " (drag_coefficient x frontal_area_m2)"
+    if "car.lift_coefficient" in mark.given:
+        lines[3] += " (lift_coefficient x frontal_area_m2)"
     if car.regen_efficiency == 0:
-        lines[7] += " (no regeneration)"
-        lines[10] += " (ignored: no regeneration)"
+        for index, note in ((7, "no regeneration"), (10, "ignored: no regeneration")):
+            if lines[index].endswith(" (default)"):
+                lines[index] = lines[index][: -len(" (default)")] + f" (default; {note})"
+            else:
+                lines[index] += f" ({note})"
     if car.yaw_table_deg:
         table = zip(car.yaw_table_deg, car.yaw_table_factor)
         pairs = ", ".join(f"{_number_text(a)} deg: {_number_text(f)}" for a, f in table)
         lines.append(f"car.yaw_drag_table = {pairs}")
     else:
-        lines.append("car.yaw_drag_table: none (drag does not depend on yaw)")
+        lines.append(f"car.yaw_drag_table: none (drag does not depend on yaw){mark('car.yaw_drag_table')}")
     return lines
 
 
-def _describe_battery(battery: Battery) -> list[str]:
+def _describe_battery(battery: Battery, mark: _Marks) -> list[str]:
     energy = _quantity(battery.capacity_j / 1e6, "MJ")
     lines = [f"battery.capacity_wh = {_quantity(battery.capacity_wh, 'Wh')} ({energy})"]
     for key in ("initial_soc", "min_soc", "max_soc", "final_soc"):
         soc = getattr(battery, key)
         energy = _quantity(soc * battery.capacity_wh, "Wh")
-        lines.append(f"battery.{key} = {_number_text(soc)} ({energy})")
+        lines.append(f"battery.{key} = {_number_text(soc)} ({energy}){mark(f'battery.{key}')}")
     return lines
 
 
-def _describe_solar(solar: Solar) -> list[str]:
+def _describe_solar(solar: Solar, mark: _Marks) -> list[str]:
     if solar.model == "constant":
         return [f"solar: constant {_quantity(solar.power_w, 'W')}"]
     array = (
         f"array {_quantity(solar.array_area_m2, 'm^2')} at efficiency "
-        f"{_number_text(solar.array_efficiency)}, tilt {_quantity(solar.array_tilt_deg, 'deg')}"
+        f"{_number_text(solar.array_efficiency)}"
     )
     if solar.model == "table":
         return [f"solar: table {solar.file}, {array}"]
-    return [f"solar: clear-sky, {array}"]
+    tilt = f"tilt {_quantity(solar.array_tilt_deg, 'deg')}{mark('solar.array_tilt_deg')}"
+    return [f"solar: clear-sky, {array}, {tilt}"]
 
 
-def _describe_environment(environment: Environment) -> list[str]:
+def _describe_environment(environment: Environment, mark: _Marks) -> list[str]:
     density = f"air density {_quantity(environment.density, 'kg/m^3')}"
     if environment.air_pressure_pa is not None and environment.air_temperature_k is not None:
         density += (f" (from {_quantity(environment.air_pressure_pa, 'Pa')} and "
                     f"{_quantity(environment.air_temperature_k, 'K')})")
+    else:
+        density += mark("environment.air_density_kg_m3")
     if environment.wind_file is not None:
         wind = f"wind from file {environment.wind_file}"
     else:
-        speed = _quantity(environment.wind_speed_mps, "m/s")
-        wind = f"wind {speed} from {_quantity(environment.wind_from_deg, 'deg')}"
+        speed = _quantity(environment.wind_speed_mps, "m/s") + mark("environment.wind_speed_mps")
+        direction = _quantity(environment.wind_from_deg, "deg") + mark("environment.wind_from_deg")
+        wind = f"wind {speed} from {direction}"
     return [f"environment: {density}, {wind}"]
 
 
-def _describe_race(race: Race) -> list[str]:
+def _describe_race(race: Race, mark: _Marks) -> list[str]:
     start = "start not given" if race.start is None else f"start {_clock_text(race.start)}"
     lines = [
-        f"race: {start}, initial speed {_speed_text(race.initial_speed_kph)}, final speed "
-        f"{_speed_text(race.final_speed_kph)}, max {_quantity(race.max_speed_kph, 'km/h')}, "
-        f"min {_quantity(race.min_speed_kph, 'km/h')}"
+        f"race: {start}, initial speed {_speed_text(race.initial_speed_kph)}"
+        f"{mark('race.initial_speed_kph')}, final speed {_speed_text(race.final_speed_kph)}"
+        f"{mark('race.final_speed_kph')}, max {_quantity(race.max_speed_kph, 'km/h')}"
+        f"{mark('race.max_speed_kph')}, min {_quantity(race.min_speed_kph, 'km/h')}"
+        f"{mark('race.min_speed_kph')}"
     ]
     if race.driving_window is not None:
         opening, closing = race.driving_window
@@ -1142,21 +1357,28 @@ def _describe_race(race: Race) -> list[str]:
         name = f" {stop.name}" if stop.name else ""
         where = f"km {_number_text(stop.distance_km)}{name}"
         lines.append(f"race.control_stops: {where}, {_quantity(stop.minutes, 'min')}")
-    lines.append(
-        f"race.charge_while_stopped = {'true' if race.charge_while_stopped else 'false'}, "
-        f"race.stationary_tilt_deg = {_quantity(race.stationary_tilt_deg, 'deg')}"
-    )
+    if race.driving_window is not None or race.control_stops:
+        charge = "true" if race.charge_while_stopped else "false"
+        lines.append(
+            f"race.charge_while_stopped = {charge}{mark('race.charge_while_stopped')}, "
+            f"race.stationary_tilt_deg = {_quantity(race.stationary_tilt_deg, 'deg')}"
+            f"{mark('race.stationary_tilt_deg')}"
+        )
     return lines
 
 
-def _describe_solver(solver: SolverOptions) -> list[str]:
+def _describe_solver(solver: SolverOptions, mark: _Marks) -> list[str]:
     guess = "on" if solver.global_guess else "off"
-    return [f"solver: {solver.transcription}, max {solver.max_iterations} iterations, "
-            f"tolerance {_number_text(solver.tolerance)}, global guess {guess}"]
+    return [f"solver: {solver.transcription}{mark('solver.transcription')}, "
+            f"max {solver.max_iterations} iterations{mark('solver.max_iterations')}, "
+            f"tolerance {_number_text(solver.tolerance)}{mark('solver.tolerance')}, "
+            f"global guess {guess}{mark('solver.global_guess')}"]
 
 
 def describe_scenario(scenario: Scenario) -> list[str]:
     """Human-readable lines, with units, of every value of a scenario (``planner check``).
+
+    A value the scenario did not state is marked ``(default)``.
 
     Parameters
     ----------
@@ -1165,16 +1387,16 @@ def describe_scenario(scenario: Scenario) -> list[str]:
     Returns
     -------
     list of str
-        e.g. ``"car.mass_kg = 338 kg (M_e = 354.9 kg)"``, ``"solar: constant 800 W"``,
-        ``"race: start 2023-10-22 08:30 +09:30, initial speed 0 km/h, final speed free,
-        max 130 km/h, min 0 km/h"``.
+        e.g. ``"car.mass_kg = 338 kg (M_e = 354.9 kg)"``, ``"car.mu2_s_per_m = 0.0001 s/m
+        (default)"``, ``"solar: constant 800 W"``.
     """
+    mark = _Marks(scenario.given)
     lines = [f"scenario: {scenario.source}"] if scenario.source is not None else []
-    lines += _describe_route(scenario.route)
-    lines += _describe_car(scenario.car)
-    lines += _describe_battery(scenario.battery)
-    lines += _describe_solar(scenario.solar)
-    lines += _describe_environment(scenario.environment)
-    lines += _describe_race(scenario.race)
-    lines += _describe_solver(scenario.solver)
+    lines += _describe_route(scenario.route, mark)
+    lines += _describe_car(scenario.car, mark)
+    lines += _describe_battery(scenario.battery, mark)
+    lines += _describe_solar(scenario.solar, mark)
+    lines += _describe_environment(scenario.environment, mark)
+    lines += _describe_race(scenario.race, mark)
+    lines += _describe_solver(scenario.solver, mark)
     return lines

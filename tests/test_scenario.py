@@ -16,6 +16,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from required_keys import with_required_keys
+
 from planner.errors import InputError
 from planner.physics import air_density
 from planner.scenario import (
@@ -78,11 +80,30 @@ def folder(tmp_path: Path) -> Path:
 
 
 def sections(**changes: dict) -> dict:
-    """A minimal valid scenario dict (a built-in route), with sections merged in."""
-    data: dict = {"route": {"builtin": "test-route"}}
+    """A minimal valid scenario dict (a built-in route and the required keys), with
+    sections merged in."""
+    data: dict = {"route": {"builtin": "flat_track"}}
     for name, table in changes.items():
         data.setdefault(name, {}).update(table)
-    return data
+    return with_required_keys(data)
+
+
+#: A clear-sky sun with the keys it needs.
+CLEAR_SKY = {"model": "clear-sky", "array_area_m2": 4.0, "array_efficiency": 0.24}
+#: The required keys as TOML lines (car, battery; a constant sun).
+REQUIRED_TOML = """\
+[car]
+mass_kg = 338
+drag_area_m2 = 0.11
+mu1 = 0.004
+drive_efficiency = 0.9
+max_drive_power_w = 5000
+[battery]
+capacity_wh = 5000
+[solar]
+model = "constant"
+power_w = 800
+"""
 
 
 def error_of(data: dict, source: Path) -> str:
@@ -129,17 +150,13 @@ final_soc = 0.2
 
 [solar]
 model = "table"
-power_w = 700
 array_area_m2 = 3.9
 array_efficiency = 0.23
-array_tilt_deg = 5
 file = "irradiance.csv"
 
 [environment]
 air_pressure_pa = 98000
 air_temperature_k = 305
-wind_speed_mps = 3.5
-wind_from_deg = 135
 wind_file = "wind.csv"
 
 [race]
@@ -154,7 +171,6 @@ control_stops = [
     {distance_km = 322, name = "Katherine"},
 ]
 charge_while_stopped = false
-stationary_tilt_deg = 30
 
 [solver]
 transcription = "hermite-simpson"
@@ -184,14 +200,13 @@ def test_full_file_round_trip(folder: Path):
     assert car.yaw_table_factor == [1.0, 0.95, 0.85]
     assert scenario.battery == Battery(capacity_wh=4800.0, initial_soc=0.95, min_soc=0.1, max_soc=0.98, final_soc=0.2)
     assert scenario.solar == Solar(
-        model="table", power_w=700.0, array_area_m2=3.9, array_efficiency=0.23, array_tilt_deg=5.0,
-        file=(folder / "irradiance.csv").resolve(),
+        model="table", array_area_m2=3.9, array_efficiency=0.23, file=(folder / "irradiance.csv").resolve(),
     )
     env = scenario.environment
     assert (env.air_pressure_pa, env.air_temperature_k) == (98000.0, 305.0)
     assert env.air_density_kg_m3 == pytest.approx(air_density(98000.0, 305.0), rel=1e-15)
     assert env.density == pytest.approx(98000.0 / (287.0 * 305.0), rel=1e-12)
-    assert (env.wind_speed_mps, env.wind_from_deg, env.wind_file) == (3.5, 135.0, (folder / "wind.csv").resolve())
+    assert (env.wind_speed_mps, env.wind_from_deg, env.wind_file) == (0.0, 0.0, (folder / "wind.csv").resolve())
     race = scenario.race
     assert race.start == dt.datetime(2023, 10, 22, 8, 30, tzinfo=NINE_THIRTY)
     assert race.start.utcoffset() == dt.timedelta(hours=9, minutes=30)
@@ -203,7 +218,7 @@ def test_full_file_round_trip(folder: Path):
         ControlStop(distance_km=322.0, minutes=30.0, name="Katherine"),
         ControlStop(distance_km=1493.0, minutes=30.0, name="Alice Springs"),
     ]
-    assert race.charge_while_stopped is False and race.stationary_tilt_deg == 30.0
+    assert race.charge_while_stopped is False and race.stationary_tilt_deg == 0.0
     assert scenario.solver == SolverOptions(transcription="hermite-simpson", max_iterations=500, tolerance=1e-7, global_guess=False)
 
 
@@ -254,10 +269,10 @@ def test_interface_example_loads_with_its_values(folder: Path):
     transcription = "trapezoidal"   # or "hermite-simpson"
     """
     scenario = load_scenario(write(folder, "scenario.toml", text))
-    # The example's values are the dataclass defaults: the two must agree.
-    assert scenario.car == Car()
-    assert scenario.battery == Battery()
-    assert scenario.solar == Solar()
+    # The example's optional values are the dataclass defaults: the two must agree.
+    assert scenario.car == Car(mass_kg=338.0, drag_area_m2=0.11, mu1=0.004, drive_efficiency=0.9, max_drive_power_w=5000.0)
+    assert scenario.battery == Battery(capacity_wh=5000.0)
+    assert scenario.solar == Solar(model="constant", power_w=800.0)
     assert scenario.environment == Environment()
     assert scenario.solver == SolverOptions()
     assert scenario.race == Race(start=dt.datetime(2023, 10, 22, 8, 30, tzinfo=NINE_THIRTY))
@@ -271,7 +286,7 @@ def test_interface_example_loads_with_its_values(folder: Path):
 def test_describe_mentions_every_section_with_units(folder: Path):
     lines = describe_scenario(load_scenario(write(folder, "scenario.toml", FULL_TOML)))
     text = "\n".join(lines)
-    assert "car.drag_area_m2 = 0.108 m^2" in lines
+    assert "car.drag_area_m2 = 0.108 m^2 (drag_coefficient x frontal_area_m2)" in lines
     assert "car.yaw_drag_table = 0 deg: 1, 10 deg: 0.95, 20 deg: 0.85" in lines
     assert "battery.capacity_wh = 4800 Wh (17.28 MJ)" in lines
     assert "battery.min_soc = 0.1 (480 Wh)" in lines
@@ -281,7 +296,7 @@ def test_describe_mentions_every_section_with_units(folder: Path):
     assert "race.control_stops: km 322 Katherine, 30 min" in lines
     assert lines.index("race.control_stops: km 322 Katherine, 30 min") < lines.index(
         "race.control_stops: km 1493 Alice Springs, 30 min")
-    assert "race.charge_while_stopped = false, race.stationary_tilt_deg = 30 deg" in lines
+    assert "race.charge_while_stopped = false, race.stationary_tilt_deg = 0 deg (default)" in lines
     assert "solver: hermite-simpson, max 500 iterations, tolerance 1e-07, global guess off" in lines
     assert "final speed equal to the initial speed" in text and "min 30 km/h" in text
 
@@ -309,7 +324,7 @@ def test_input_dict_is_left_unchanged():
 
 def test_dict_without_source_names_scenario_and_has_no_source():
     assert scenario_from_dict(sections()).source is None
-    with pytest.raises(InputError, match=r"^scenario: car\.mass_kg = 0 is outside \(0, inf\) kg\.$"):
+    with pytest.raises(InputError, match=r"^scenario: car\.mass_kg = 0 is outside \(0, 100000\] kg\.$"):
         scenario_from_dict(sections(car={"mass_kg": 0}))
 
 
@@ -323,39 +338,45 @@ RANGE_CASES = [
     ("car", "regen_efficiency", -0.1, "car.regen_efficiency = -0.1 is outside [0, 1]."),
     ("car", "regen_efficiency", 1.01, "car.regen_efficiency = 1.01 is outside [0, 1]."),
     ("solar", "array_efficiency", 0.0, "solar.array_efficiency = 0.0 is outside (0, 1]."),
-    ("car", "mass_kg", 0, "car.mass_kg = 0 is outside (0, inf) kg."),
-    ("car", "mass_kg", -338.0, "car.mass_kg = -338.0 is outside (0, inf) kg."),
-    ("battery", "capacity_wh", 0, "battery.capacity_wh = 0 is outside (0, inf) Wh."),
-    ("battery", "capacity_wh", -1, "battery.capacity_wh = -1 is outside (0, inf) Wh."),
+    ("car", "mass_kg", 0, "car.mass_kg = 0 is outside (0, 100000] kg."),
+    ("car", "mass_kg", -338.0, "car.mass_kg = -338.0 is outside (0, 100000] kg."),
+    ("car", "mass_kg", 1e300, "car.mass_kg = 1e+300 is outside (0, 100000] kg."),
+    ("battery", "capacity_wh", 0, "battery.capacity_wh = 0 is outside [1, 100000000] Wh."),
+    ("battery", "capacity_wh", -1, "battery.capacity_wh = -1 is outside [1, 100000000] Wh."),
+    ("battery", "capacity_wh", 1e-9, "battery.capacity_wh = 1e-09 is outside [1, 100000000] Wh."),
     ("route", "step_m", 0, "route.step_m = 0 is outside (0, inf) m."),
     ("route", "step_m", -5, "route.step_m = -5 is outside (0, inf) m."),
     ("route", "smoothing_m", -1, "route.smoothing_m = -1 is outside [0, inf) m."),
-    ("car", "effective_mass_ratio", 0.99, "car.effective_mass_ratio = 0.99 is outside [1, inf)."),
-    ("car", "drag_area_m2", 0, "car.drag_area_m2 = 0 is outside (0, inf) m^2."),
+    ("car", "effective_mass_ratio", 0.99, "car.effective_mass_ratio = 0.99 is outside [1, 10]."),
+    ("car", "drag_area_m2", 0, "car.drag_area_m2 = 0 is outside (0, 100] m^2."),
+    ("car", "lift_area_m2", -101, "car.lift_area_m2 = -101 is outside [-100, 100] m^2."),
     ("car", "mu1", -0.001, "car.mu1 = -0.001 is outside [0, 1]."),
     ("car", "mu2_s_per_m", -1e-5, "car.mu2_s_per_m = -1e-05 is outside [0, inf) s/m."),
-    ("car", "max_drive_power_w", -1, "car.max_drive_power_w = -1 is outside [0, inf) W."),
-    ("car", "max_drive_force_n", -1, "car.max_drive_force_n = -1 is outside [0, inf) N."),
-    ("car", "max_regen_force_n", -1, "car.max_regen_force_n = -1 is outside [0, inf) N."),
-    ("car", "max_brake_force_n", -0.5, "car.max_brake_force_n = -0.5 is outside [0, inf) N."),
-    ("car", "aux_power_w", -20, "car.aux_power_w = -20 is outside [0, inf) W."),
-    ("solar", "power_w", -800, "solar.power_w = -800 is outside [0, inf) W."),
-    ("solar", "array_area_m2", -4, "solar.array_area_m2 = -4 is outside [0, inf) m^2."),
+    ("car", "max_drive_power_w", -1, "car.max_drive_power_w = -1 is outside [0, 100000000] W."),
+    ("car", "max_drive_force_n", -1, "car.max_drive_force_n = -1 is outside [0, 10000000] N."),
+    ("car", "max_regen_force_n", -1, "car.max_regen_force_n = -1 is outside [0, 10000000] N."),
+    ("car", "max_brake_force_n", -0.5, "car.max_brake_force_n = -0.5 is outside [0, 10000000] N."),
+    ("car", "aux_power_w", -20, "car.aux_power_w = -20 is outside [0, 100000000] W."),
+    ("solar", "power_w", -800, "solar.power_w = -800 is outside [0, 100000000] W."),
+    ("solar", "power_w", 1e300, "solar.power_w = 1e+300 is outside [0, 100000000] W."),
+    ("solar", "array_area_m2", -4, "solar.array_area_m2 = -4 is outside (0, 1000] m^2."),
     ("solar", "array_tilt_deg", 91, "solar.array_tilt_deg = 91 is outside [0, 90] deg."),
     ("battery", "initial_soc", 1.1, "battery.initial_soc = 1.1 is outside [0, 1]."),
     ("battery", "min_soc", -0.1, "battery.min_soc = -0.1 is outside [0, 1]."),
     ("battery", "max_soc", 1.5, "battery.max_soc = 1.5 is outside [0, 1]."),
     ("battery", "final_soc", -0.01, "battery.final_soc = -0.01 is outside [0, 1]."),
     ("environment", "air_density_kg_m3", 0, "environment.air_density_kg_m3 = 0 is outside (0, inf) kg/m^3."),
-    ("environment", "wind_speed_mps", -2, "environment.wind_speed_mps = -2 is outside [0, inf) m/s."),
+    ("environment", "wind_speed_mps", -2, "environment.wind_speed_mps = -2 is outside [0, 100] m/s."),
     ("environment", "wind_from_deg", 361, "environment.wind_from_deg = 361 is outside [0, 360] deg."),
     ("race", "max_speed_kph", 0, "race.max_speed_kph = 0 is outside (0, inf) km/h."),
     ("race", "max_speed_kph", -10, "race.max_speed_kph = -10 is outside (0, inf) km/h."),
     ("race", "min_speed_kph", -1, "race.min_speed_kph = -1 is outside [0, inf) km/h."),
     ("race", "initial_speed_kph", -5, "race.initial_speed_kph = -5 is outside [0, inf) km/h."),
     ("race", "stationary_tilt_deg", -1, "race.stationary_tilt_deg = -1 is outside [0, 90] deg."),
-    ("solver", "max_iterations", 0, "solver.max_iterations = 0 is outside [1, inf)."),
-    ("solver", "tolerance", 0, "solver.tolerance = 0 is outside (0, inf)."),
+    ("solver", "max_iterations", 0, "solver.max_iterations = 0 is outside [1, 20000]."),
+    ("solver", "max_iterations", 10**9, "solver.max_iterations = 1000000000 is outside [1, 20000]."),
+    ("solver", "tolerance", 0, "solver.tolerance = 0 is outside [1e-12, 0.0001]."),
+    ("solver", "tolerance", 1e10, "solver.tolerance = 10000000000.0 is outside [1e-12, 0.0001]."),
 ]
 
 
@@ -445,8 +466,9 @@ def test_speed_rules(tmp_path: Path):
 
 
 def test_solar_table_needs_file(tmp_path: Path):
-    message = error_of(sections(solar={"model": "table"}), tmp_path / "s.toml")
-    assert 'solar.model = "table" needs solar.file' in message
+    message = error_of(sections(solar={"model": "table", "array_area_m2": 4, "array_efficiency": 0.2}), tmp_path / "s.toml")
+    assert message == (f'{tmp_path / "s.toml"}: solar.file (solar.model = "table" needs it) is required and not given; '
+                       "give the irradiance table, a CSV file.")
 
 
 def test_route_needs_exactly_one_of_file_or_builtin(folder: Path):
@@ -455,7 +477,7 @@ def test_route_needs_exactly_one_of_file_or_builtin(folder: Path):
     assert "[route] has neither route.file nor route.builtin" in error_of({"route": {"step_m": 100}}, source)
     both = {"route": {"file": "route.csv", "builtin": "x"}}
     assert "[route] has both route.file and route.builtin" in error_of(both, source)
-    assert scenario_from_dict({"route": {"builtin": "wsc2023"}}).route.builtin == "wsc2023"
+    assert scenario_from_dict(with_required_keys({"route": {"builtin": "hilly_road"}})).route.builtin == "hilly_road"
 
 
 def test_drag_and_lift_alternative_forms(tmp_path: Path):
@@ -470,7 +492,7 @@ def test_drag_and_lift_alternative_forms(tmp_path: Path):
     assert "car.lift_area_m2 = 0.0 and car.lift_coefficient = 0.1 are both given" in message
     assert "car.drag_coefficient = 0.1 needs car.frontal_area_m2" in error_of(sections(car={"drag_coefficient": 0.1}), source)
     assert "car.lift_coefficient = 0.1 needs car.frontal_area_m2" in error_of(sections(car={"lift_coefficient": 0.1}), source)
-    assert "car.frontal_area_m2 = 0 is outside (0, inf) m^2" in error_of(
+    assert "car.frontal_area_m2 = 0 is outside (0, 100] m^2" in error_of(
         sections(car={"drag_coefficient": 0.1, "frontal_area_m2": 0}), source)
 
 
@@ -513,14 +535,14 @@ def test_start_forms_and_when_an_offset_is_needed(tmp_path: Path):
     assert naive == dt.datetime(2023, 10, 22, 8, 30) and naive.tzinfo is None
     naive_toml = dt.datetime(2023, 10, 22, 8, 30)
     assert scenario_from_dict(sections(race={"start": naive_toml})).race.start == naive_toml
-    message = error_of(sections(race={"start": naive_toml}, solar={"model": "clear-sky"}), source)
+    message = error_of(sections(race={"start": naive_toml}, solar=CLEAR_SKY), source)
     assert 'race.start = 2023-10-22T08:30:00 has no UTC offset, which solar.model = "clear-sky" needs' in message
     message = error_of(sections(race={"start": "2023-10-22T08:30:00", "driving_window": ["08:00", "17:00"]}), source)
     assert 'race.start = "2023-10-22T08:30:00" has no UTC offset, which race.driving_window needs' in message
     message = error_of(sections(race={"driving_window": ["08:00", "17:00"]}), source)
     assert "race.start is not given, and race.driving_window needs it" in message
-    assert "race.start is not given" in error_of(sections(solar={"model": "clear-sky"}), source)
-    solar = scenario_from_dict(sections(solar={"model": "clear-sky"}, race={"start": aware})).solar
+    assert "race.start is not given" in error_of(sections(solar=CLEAR_SKY), source)
+    solar = scenario_from_dict(sections(solar=CLEAR_SKY, race={"start": aware})).solar
     assert solar.model == "clear-sky"
 
 
@@ -599,9 +621,19 @@ def test_paths_are_relative_to_the_scenario_file(folder: Path, tmp_path: Path, m
     path = write(nested, "scenario.toml", """\
         [route]
         file = "data/route.csv"
+        [car]
+        mass_kg = 338
+        drag_area_m2 = 0.11
+        mu1 = 0.004
+        drive_efficiency = 0.9
+        max_drive_power_w = 5000
+        [battery]
+        capacity_wh = 5000
         [solar]
         model = "table"
         file = "sun.csv"
+        array_area_m2 = 4
+        array_efficiency = 0.24
         [environment]
         wind_file = "../../wind.csv"
         """)
@@ -617,11 +649,11 @@ def test_paths_are_relative_to_the_scenario_file(folder: Path, tmp_path: Path, m
 def test_missing_path_names_key_and_resolved_path(folder: Path, section, key):
     source = folder / "scenario.toml"
     data = sections(**{section: {key: "missing.csv"}})
-    data["route"] = {"file": "missing.csv"} if section == "route" else {"builtin": "x"}
+    data["route"] = {"file": "missing.csv"} if section == "route" else {"builtin": "flat_track"}
     message = error_of(data, source)
     resolved = (folder / "missing.csv").resolve()
     assert message == f'{source}: {section}.{key} = "missing.csv" names {resolved}, which does not exist.'
-    data["route"] = {"file": "."} if section == "route" else {"builtin": "x"}
+    data["route"] = {"file": "."} if section == "route" else {"builtin": "flat_track"}
     if section != "route":
         data[section][key] = "."
     assert "which is not a file" in error_of(data, source)
@@ -629,7 +661,7 @@ def test_missing_path_names_key_and_resolved_path(folder: Path, section, key):
 
 def test_dict_paths_without_source_use_the_working_folder(folder: Path, monkeypatch: pytest.MonkeyPatch):
     monkeypatch.chdir(folder)
-    assert scenario_from_dict({"route": {"file": "route.csv"}}).route.file == (folder / "route.csv").resolve()
+    assert scenario_from_dict(with_required_keys({"route": {"file": "route.csv"}})).route.file == (folder / "route.csv").resolve()
 
 
 # --------------------------------------------------------------------------------------
@@ -643,6 +675,14 @@ def small_file(folder: Path) -> Path:
         [car]
         mass_kg = 338
         drag_area_m2 = 0.11
+        mu1 = 0.004
+        drive_efficiency = 0.9
+        max_drive_power_w = 5000
+        [battery]
+        capacity_wh = 5000
+        [solar]
+        model = "constant"
+        power_w = 800
         [race]
         max_speed_kph = 130
         """)
@@ -674,11 +714,11 @@ def test_overrides_are_parsed_as_toml_values(small_file: Path):
 
 
 def test_overrides_apply_before_validation(folder: Path):
-    path = write(folder, "scenario.toml", '[route]\nbuiltin = "x"\n[car]\ndrive_efficiency = 1.3\n')
+    path = write(folder, "scenario.toml", '[route]\nbuiltin = "flat_track"\n' + REQUIRED_TOML.replace("drive_efficiency = 0.9", "drive_efficiency = 1.3"))
     with pytest.raises(InputError, match=r"car\.drive_efficiency = 1\.3 is outside \(0, 1\]"):
         load_scenario(path)
     assert load_scenario(path, ["car.drive_efficiency=0.93"]).car.drive_efficiency == 0.93
-    with pytest.raises(InputError, match=r"car\.mass_kg = -3 \(from --set\) is outside \(0, inf\) kg\.$"):
+    with pytest.raises(InputError, match=r"car\.mass_kg = -3 \(from --set\) is outside \(0, 100000\] kg\.$"):
         load_scenario(path, ["car.drive_efficiency=0.9", "car.mass_kg=-3"])
     with pytest.raises(InputError, match=r'car\.mass_kg = "heavy" \(from --set\) is not a number'):
         load_scenario(path, ["car.drive_efficiency=0.9", "car.mass_kg=heavy"])
@@ -706,8 +746,8 @@ def test_dict_overrides(small_file: Path):
 
 
 def test_override_of_one_form_replaces_the_other(small_file: Path):
-    scenario = load_scenario(small_file, ["route.builtin=wsc2023"])
-    assert scenario.route.builtin == "wsc2023" and scenario.route.file is None
+    scenario = load_scenario(small_file, ["route.builtin=hilly_road"])
+    assert scenario.route.builtin == "hilly_road" and scenario.route.file is None
     car = load_scenario(small_file, ["car.drag_coefficient=0.1", "car.frontal_area_m2=1.0"]).car
     assert car.drag_area_m2 == pytest.approx(0.1, rel=1e-15)
     env = load_scenario(small_file, ["environment.air_pressure_pa=90000", "environment.air_temperature_k=300"]).environment
@@ -766,7 +806,7 @@ LIKELY = {
     "yaw_drag_table": st.lists(st.lists(st.integers(-1, 30) | st.floats(0, 2), min_size=1, max_size=3), max_size=4),
     "file": st.sampled_from(["route.csv", "missing.csv", ".", "\x00"]),
     "wind_file": st.sampled_from(["route.csv", "missing.csv"]),
-    "builtin": st.sampled_from(["wsc", ""]),
+    "builtin": st.sampled_from(["flat_track", "wsc", ""]),
     "charge_while_stopped": st.booleans(),
     "global_guess": st.booleans(),
     "max_iterations": st.integers(-1, 5000),
@@ -793,7 +833,7 @@ def value_strategy(draw, key: str):
 
 
 FRESH_DICTS = st.fixed_dictionaries(
-    {"route": st.fixed_dictionaries({"builtin": st.just("wsc")}) | section_strategy(SCHEMA_KEYS["route"])},
+    {"route": st.fixed_dictionaries({"builtin": st.just("flat_track")}) | section_strategy(SCHEMA_KEYS["route"])},
     optional={name: section_strategy(keys) for name, keys in SCHEMA_KEYS.items() if name != "route"},
 )
 
@@ -836,7 +876,7 @@ def test_random_dicts_give_a_scenario_or_an_input_error(data):
 
 
 TOML_LINES = [
-    "[route]", 'builtin = "wsc"', 'file = "route.csv"', "[car]", "mass_kg = 338", "mass_kg = -1", "[battery]",
+    "[route]", 'builtin = "wsc"', 'builtin = "flat_track"', 'file = "route.csv"', "[car]", "mass_kg = 338", "mass_kg = -1", "[battery]",
     "min_soc = 0.5", "final_soc = 0.1", "[race]", "start = 2023-10-22T08:30:00", "start = 2023-10-22T08:30:00+09:30",
     'driving_window = ["08:00", "17:00"]', "control_stops = [{distance_km = 1}, {distance_km = 1}]", "[solar]",
     'model = "clear-sky"', "x = nan", "[[car]]", "a.b.c = 1", "[solver]", "max_iterations = 1.5", "= 3", '"',
@@ -858,5 +898,172 @@ def test_random_files_give_a_scenario_or_an_input_error(content: bytes):
 @given(st.lists(st.text(max_size=30) | st.sampled_from(["car.mass_kg=", "race.start=2023-10-22T08:30", "car.mass_kg=[1",
                                                         "route.file=missing.csv", "solar.model=table", "x.y=1"]), max_size=4))
 def test_random_overrides_give_a_scenario_or_an_input_error(overrides):
-    FUZZ_SOURCE.write_text('[route]\nbuiltin = "wsc"\n', encoding="utf-8")
+    FUZZ_SOURCE.write_text('[route]\nbuiltin = "flat_track"\n' + REQUIRED_TOML, encoding="utf-8")
     outcome_of(lambda: load_scenario(FUZZ_SOURCE, overrides))
+
+
+# --------------------------------------------------------------------------------------
+# No silent defaults: required keys, keys that do not apply, defaults marked
+# --------------------------------------------------------------------------------------
+#: A complete scenario dict of the required keys only (constant sun).
+REQUIRED_ONLY = {
+    "route": {"builtin": "flat_track"},
+    "car": {"mass_kg": 300, "drag_area_m2": 0.1, "mu1": 0.004, "drive_efficiency": 0.95, "max_drive_power_w": 4000},
+    "battery": {"capacity_wh": 3000},
+    "solar": {"model": "constant", "power_w": 700},
+}
+
+
+def without(section: str, key: str) -> dict:
+    data = {name: dict(table) for name, table in REQUIRED_ONLY.items()}
+    del data[section][key]
+    return data
+
+
+@pytest.mark.parametrize("dotted", [
+    "car.mass_kg", "car.drag_area_m2", "car.mu1", "car.drive_efficiency", "car.max_drive_power_w",
+    "battery.capacity_wh", "solar.model", "solar.power_w",
+])
+def test_each_required_key_is_an_error_when_missing(tmp_path: Path, dotted):
+    source = tmp_path / "scenario.toml"
+    section, key = dotted.split(".")
+    message = error_of(without(section, key), source)
+    assert message.startswith(f"{source}: {dotted}")
+    assert "is required and not given; give " in message
+    assert_one_sentence(message, str(source))
+
+
+def test_required_keys_alone_make_a_scenario_with_the_documented_defaults():
+    scenario = scenario_from_dict(REQUIRED_ONLY)
+    assert scenario.car == Car(mass_kg=300.0, drag_area_m2=0.1, mu1=0.004, drive_efficiency=0.95, max_drive_power_w=4000.0)
+    assert (scenario.car.mu2_s_per_m, scenario.car.effective_mass_ratio, scenario.car.max_drive_force_n) == (0.0001, 1.05, 1000.0)
+    assert scenario.battery == Battery(capacity_wh=3000.0, initial_soc=1.0, min_soc=0.0, max_soc=1.0, final_soc=0.0)
+    assert scenario.race.max_speed_kph == 130.0 and scenario.environment.air_density_kg_m3 == 1.184
+
+
+def test_a_file_with_only_a_route_lists_every_missing_key(tmp_path: Path):
+    path = write(tmp_path, "scenario.toml", '[route]\nbuiltin = "flat_track"\n')
+    with pytest.raises(InputError) as caught:
+        load_scenario(path)
+    message = str(caught.value)
+    assert message.startswith(f"{path}: 7 required keys are not given (car.mass_kg: the total mass with driver, in kg; ")
+    for key in ("car.drag_area_m2", "car.mu1", "car.drive_efficiency", "car.max_drive_power_w",
+                "battery.capacity_wh", "solar.model"):
+        assert key in message
+    assert_one_sentence(message, str(path))
+
+
+def test_drag_as_coefficient_and_area_counts_as_given():
+    data = without("car", "drag_area_m2")
+    data["car"].update(drag_coefficient=0.1, frontal_area_m2=1.0)
+    assert scenario_from_dict(data).car.drag_area_m2 == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("solar, missing", [
+    ({"model": "clear-sky", "array_area_m2": 4}, "solar.array_efficiency"),
+    ({"model": "clear-sky", "array_efficiency": 0.2}, "solar.array_area_m2"),
+    ({"model": "table", "file": "irradiance.csv", "array_area_m2": 4}, "solar.array_efficiency"),
+])
+def test_each_sun_model_needs_its_keys(folder: Path, solar, missing):
+    data = {**REQUIRED_ONLY, "solar": solar, "race": {"start": "2023-10-22T08:30:00+09:30"}}
+    message = error_of(data, folder / "scenario.toml")
+    assert f'{missing} (solar.model = "{solar["model"]}" needs it) is required and not given' in message
+
+
+@pytest.mark.parametrize("solar, key", [
+    ({**CLEAR_SKY, "power_w": 800}, "solar.power_w = 800"),
+    ({**CLEAR_SKY, "file": "irradiance.csv"}, 'solar.file = "irradiance.csv"'),
+    ({"model": "constant", "power_w": 800, "array_area_m2": 4}, "solar.array_area_m2 = 4"),
+    ({"model": "constant", "power_w": 800, "array_efficiency": 0.2}, "solar.array_efficiency = 0.2"),
+    ({"model": "constant", "power_w": 800, "array_tilt_deg": 5}, "solar.array_tilt_deg = 5"),
+    ({"model": "table", "file": "irradiance.csv", "array_area_m2": 4, "array_efficiency": 0.2, "power_w": 1},
+     "solar.power_w = 1"),
+])
+def test_a_solar_key_the_model_does_not_use_is_an_error(folder: Path, solar, key):
+    source = folder / "scenario.toml"
+    data = {**REQUIRED_ONLY, "solar": solar, "race": {"start": "2023-10-22T08:30:00+09:30"}}
+    message = error_of(data, source)
+    assert message.startswith(f'{source}: {key} does not apply to solar.model = "{solar["model"]}", which takes ')
+    assert message.endswith("; remove it.")
+
+
+def test_race_and_wind_keys_that_do_not_apply_are_errors(folder: Path):
+    source = folder / "scenario.toml"
+    message = error_of({**REQUIRED_ONLY, "race": {"stationary_tilt_deg": 30}}, source)
+    assert "race.stationary_tilt_deg = 30 applies only to races with stops" in message
+    message = error_of({**REQUIRED_ONLY, "race": {"charge_while_stopped": False}}, source)
+    assert "race.charge_while_stopped = false applies only to races with stops" in message
+    window = {"start": "2023-10-22T08:30:00+09:30", "driving_window": ["08:00", "17:00"]}
+    message = error_of({**REQUIRED_ONLY, "race": {**window, "stationary_tilt_deg": 30}}, source)
+    assert 'race.stationary_tilt_deg = 30 applies only to solar.model = "clear-sky"' in message
+    assert scenario_from_dict({**REQUIRED_ONLY, "solar": CLEAR_SKY, "race": {**window, "stationary_tilt_deg": 30}})
+    message = error_of({**REQUIRED_ONLY, "environment": {"wind_file": "wind.csv", "wind_speed_mps": 2}}, source)
+    assert "environment.wind_speed_mps = 2 and environment.wind_file are both given" in message
+
+
+def test_an_override_of_the_sun_model_drops_the_keys_of_the_file_s_model(folder: Path):
+    path = write(folder, "scenario.toml", '[route]\nbuiltin = "flat_track"\n[race]\nstart = "2023-10-22T08:30:00+09:30"\n'
+                 + REQUIRED_TOML)
+    scenario = load_scenario(path, ["solar.model=clear-sky", "solar.array_area_m2=4", "solar.array_efficiency=0.2"])
+    assert scenario.solar == Solar(model="clear-sky", array_area_m2=4.0, array_efficiency=0.2)
+    with pytest.raises(InputError, match=r"solar\.array_area_m2 \(solar\.model = \"clear-sky\" needs it\)"):
+        load_scenario(path, ["solar.model=clear-sky", "solar.array_efficiency=0.2"])
+
+
+def test_check_marks_the_values_that_are_defaults():
+    lines = describe_scenario(scenario_from_dict(REQUIRED_ONLY))
+    assert "car.mass_kg = 300 kg (M_e = 315 kg)" in lines
+    assert "car.mu2_s_per_m = 0.0001 s/m (default)" in lines
+    assert "car.mu1 = 0.004" in lines
+    assert "battery.capacity_wh = 3000 Wh (10.8 MJ)" in lines
+    assert "battery.initial_soc = 1 (3000 Wh) (default)" in lines
+    assert "car.regen_efficiency = 0 (default; no regeneration)" in lines
+    assert any(line.startswith("race: start not given, initial speed 0 km/h (default)") for line in lines)
+    assert any("max 130 km/h (default)" in line for line in lines)
+    stated = describe_scenario(scenario_from_dict({**REQUIRED_ONLY, "race": {"max_speed_kph": 130}}))
+    assert any("max 130 km/h, min" in line for line in stated)
+
+
+# --------------------------------------------------------------------------------------
+# Physics bounds, files and names
+# --------------------------------------------------------------------------------------
+def test_lift_that_carries_the_car_within_its_speeds_is_refused(tmp_path: Path):
+    source = tmp_path / "scenario.toml"
+    message = error_of(sections(car={"lift_area_m2": 10}), source)
+    # 10 m^2 * 1.184 / 2 * (130 / 3.6)^2 = 7,720 N against 338 kg * g = 3,315 N
+    assert message == (f"{source}: car.lift_area_m2 = 10 lifts 7,720 N at 130 km/h (race.max_speed_kph), at least the "
+                       "car's weight of 3,315 N, so the tyres would leave the road; car.lift_area_m2 must stay below 4.29 m^2.")
+    assert "car.lift_coefficient = 5 lifts" in error_of(sections(car={"lift_coefficient": 5, "frontal_area_m2": 2}), source)
+    # a speed range capped by what the car can reach: 5 kW against 0.11 m^2 of drag, ~153 km/h
+    message = error_of(sections(car={"lift_area_m2": 4}, race={"max_speed_kph": 1e6}), source)
+    assert "km/h (the car's top speed on the level)" in message
+    assert scenario_from_dict(sections(car={"lift_area_m2": 0.5})).car.lift_area_m2 == 0.5
+    assert scenario_from_dict(sections(car={"lift_area_m2": -2.0})).car.lift_area_m2 == -2.0  # downforce
+
+
+def test_a_byte_order_mark_is_read(tmp_path: Path):
+    path = tmp_path / "scenario.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + ('[route]\nbuiltin = "flat_track"\n' + REQUIRED_TOML).encode())
+    assert load_scenario(path).car.mass_kg == 338.0
+
+
+def test_an_unknown_builtin_route_names_the_file_and_the_routes(tmp_path: Path):
+    source = tmp_path / "scenario.toml"
+    message = error_of(sections(route={"builtin": "wsc2023"}), source)
+    assert message.startswith(f'{source}: route.builtin = "wsc2023" is not a built-in route; the built-in routes are ')
+    assert "flat_track" in message and "hilly_road" in message
+    assert scenario_from_dict(sections(route={"builtin": "flat_track.csv"})).route.builtin == "flat_track.csv"
+
+
+def test_a_control_stop_as_long_as_the_window_is_refused_naming_the_file(tmp_path: Path):
+    source = tmp_path / "scenario.toml"
+    race = {"start": "2023-10-22T08:30:00+09:30", "driving_window": ["08:00", "09:00"],
+            "control_stops": [{"distance_km": 5, "minutes": 60, "name": "Katherine"}]}
+    message = error_of(sections(race=race), source)
+    assert message == (f"{source}: race.control_stops[0] (Katherine) lasts 60 minutes, not less than the 60 minutes "
+                       "of race.driving_window; a stop is served within one day.")
+
+
+def test_huge_numbers_are_shown_short():
+    message = error_of(sections(car={"mass_kg": 10**300}), Path("s.toml"))
+    assert len(message) < 120 and "1e300..." in message
