@@ -47,6 +47,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import InputError
+from .limits import top_speed_bound_mps
 from .physics import road_load
 
 _WHO = "dp_minimum_time"
@@ -73,6 +74,10 @@ LIMIT_SLACK = 1e-9
 MULTIPLIER_CEILING_FACTOR = 1e9
 #: Largest number of multiplier evaluations in one search [-].
 MAX_MULTIPLIER_EVALUATIONS = 80
+#: The speed grids end at this many times the speed the car cannot drive past (its power
+#: against drag on the steepest descent, :func:`planner.limits.top_speed_bound_mps`),
+#: however high the limits: the margin covers the interval rule's mean forces [-].
+TOP_SPEED_MARGIN = 1.05
 
 
 @dataclass
@@ -897,7 +902,7 @@ def dp_minimum_time(
     _check_inputs(distance, grade, limit, car, budget, initial, final, step, vmax)
     if final == "initial" and initial is not None:
         final = initial
-    caps = np.minimum(limit, vmax)
+    caps = np.minimum(np.minimum(limit, vmax), reachable_speed_mps(car, grade, initial))
     length = np.diff(distance)
 
     def no_plan(reason):
@@ -957,6 +962,28 @@ def dp_minimum_time(
             break
         shrink = ~_band_edges(plan, grids, caps)
     return DPResult(True, plan.speed, plan.time_s, plan.energy_j, plan.multiplier, None)
+
+
+def reachable_speed_mps(car, grade_angle_rad, initial_speed_mps: float | None) -> float:
+    """The highest speed any plan of this car can hold on this road [m s^-1].
+
+    The grids stop here instead of at a speed limit the car can never reach, so a limit
+    of 1e6 km/h costs no more memory than the car's own top speed.
+
+    Parameters
+    ----------
+    car : the DP's car (power, drag area, density, mass)
+    grade_angle_rad : road angle per node [rad]
+    initial_speed_mps : a fixed start speed [m s^-1], or None
+
+    Returns
+    -------
+    float: ``TOP_SPEED_MARGIN`` times the top-speed bound on the steepest descent, or
+    the fixed start speed where that is higher; ``inf`` without drag
+    """
+    descent = max(0.0, -float(np.min(np.sin(grade_angle_rad))))
+    top = top_speed_bound_mps(car.max_drive_power_w, car.drag_area_m2, car.density_kg_m3, car.mass_kg, descent)
+    return max(TOP_SPEED_MARGIN * top, initial_speed_mps or 0.0)
 
 
 def _energy_tolerance(budget_j: float, plan: _Plan | None = None) -> float:
