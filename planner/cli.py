@@ -1,16 +1,23 @@
 """The command line: ``planner solve``, ``planner check``, ``planner routes`` (INTERFACE.md).
 
-Exit codes: 0 a plan was written; 1 no plan (infeasible, or the solver failed); 2 bad
-input.  Every error is one sentence on standard error, never a traceback.
+Exit codes: 0 a plan was written; 1 no plan (infeasible, the solver failed, or its files
+could not be written); 2 bad input.  Every error is one sentence on standard error,
+never a traceback.  ``solve`` checks everything it can before the solve starts: the
+scenario, the route, the scenario on the route, and the output folder.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
-from .errors import PlannerError
+from .errors import InputError, PlannerError
+from .text import fixed
+
+#: A message that starts with a file name ("routes/x.toml: ...", "/tmp/r.csv line 4: ...").
+_NAMES_A_FILE = re.compile(r"^[^\s:]*(/|\.(toml|csv|gpx|json|png))[^:]*:")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -29,6 +36,8 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _warn(sentence: str) -> None:
+    print(f"planner: warning: {sentence}", file=sys.stderr)
 
 
 def _command_routes() -> int:
@@ -39,42 +48,71 @@ def _command_routes() -> int:
     return 0
 
 
-def _command_check(args) -> int:
-    from .scenario import describe_scenario, load_scenario
+def _load(args):
+    """The scenario, its route, and the route checks (exit 2 on bad input)."""
+    from .preflight import check_on_route
+    from .scenario import load_scenario
     from .solver import load_route_for
 
     scenario = load_scenario(args.scenario, args.overrides)
+    route = load_route_for(scenario)
+    check_on_route(scenario, route)
+    return scenario, route
+
+
+def _command_check(args) -> int:
+    from .preflight import estimate_resources, warnings_on_route
+    from .scenario import describe_scenario
+
+    scenario, route = _load(args)
     for line in describe_scenario(scenario):
         print(line)
-    route = load_route_for(scenario)
     print(
-        f"route: {route.name or route.source}, {route.length_m / 1000:.3f} km, {route.distance_m.size} points, "
-        f"climb {route.total_climb_m():.0f} m, max grade {route.max_abs_grade() * 100:.2f} %, "
+        f"route: {route.name or route.source}, {fixed(route.length_m / 1000, 3)} km, {route.distance_m.size} points, "
+        f"climb {fixed(route.total_climb_m(), 0)} m, max grade {fixed(route.max_abs_grade() * 100, 2)} %, "
         f"{'with' if route.has_coordinates else 'without'} coordinates"
     )
     for line in route.import_report:
         print(f"  import: {line}")
+    estimate = estimate_resources(scenario, route)
+    print(estimate.text())
+    for sentence in warnings_on_route(scenario, route, estimate):
+        _warn(sentence)
     return 0
 
 
 def _command_solve(args) -> int:
-    from .scenario import load_scenario
+    from .output import check_output_folder
+    from .preflight import warnings_on_route
     from .solver import SolveOptions, solve
 
-    scenario = load_scenario(args.scenario, args.overrides)
+    scenario, route = _load(args)
+    check_output_folder(args.out)
+    for sentence in warnings_on_route(scenario, route):
+        _warn(sentence)
     if not args.quiet:
         print(f"planning {args.scenario} ...", flush=True)
-    plan = solve(scenario, options=SolveOptions(quiet=args.quiet))
-    plan.write(args.out, plot=not args.no_plot)
+    plan = solve(scenario, route, options=SolveOptions(quiet=args.quiet))
+    written = plan.write_set(args.out, plot=not args.no_plot)
     summary = plan.summary()
     hours = summary["total_time_s"] / 3600.0
+    replaced = f" (replacing an earlier run's {', '.join(written.replaced)})" if written.replaced else ""
     print(
-        f"optimal: {summary['distance_m'] / 1000:.1f} km in {hours:.3f} h "
-        f"({summary['average_speed_kph']:.1f} km/h average), final SOC {summary['final_soc']:.3f}, "
-        f"{summary.get('iterations', '?')} iterations, {summary.get('solve_time_s', 0.0):.2f} s; "
-        f"wrote {args.out}"
+        f"optimal: {fixed(summary['distance_m'] / 1000, 1)} km in {fixed(hours, 3)} h "
+        f"({fixed(summary['average_speed_kph'], 1)} km/h average), final SOC {fixed(summary['final_soc'], 3)}, "
+        f"{summary.get('iterations', '?')} iterations, {fixed(summary.get('solve_time_s', 0.0), 2)} s; "
+        f"wrote {args.out}{replaced}"
     )
     return 0
+
+
+def _message(error: PlannerError, args) -> str:
+    """The error's sentence; bad input that does not name its file names the scenario."""
+    text = str(error)
+    scenario = getattr(args, "scenario", None)
+    if isinstance(error, InputError) and scenario is not None and not _NAMES_A_FILE.match(text):
+        text = f"{scenario}: {text}"
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,13 +126,17 @@ def main(argv: list[str] | None = None) -> int:
             return _command_check(args)
         return _command_solve(args)
     except PlannerError as error:
-        print(f"planner: {error}", file=sys.stderr)
+        print(f"planner: {_message(error, args)}", file=sys.stderr)
         return error.exit_code
     except KeyboardInterrupt:
         print("planner: interrupted; no files were written.", file=sys.stderr)
         return 1
     except MemoryError:
-        print("planner: out of memory; try a larger route.step_m.", file=sys.stderr)
+        print(
+            "planner: out of memory; `planner check` estimates the memory the scenario needs, "
+            "and a larger route.step_m needs less.",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -1,4 +1,4 @@
-"""The three ways a run can end without a plan, each with its exit code (INTERFACE.md)."""
+"""The ways a run can end without a plan, each with its exit code (INTERFACE.md)."""
 
 from __future__ import annotations
 
@@ -30,5 +30,14 @@ class InfeasibleError(PlannerError):
 
 class SolverFailure(PlannerError):
     """The optimiser did not converge after every retry (exit code 1)."""
+
+    exit_code = 1
+
+
+class OutputError(PlannerError):
+    """The plan's files could not be written, a full disk say (exit code 1).
+
+    Nothing of the run is left behind: the output folder holds what it held before.
+    """
 
     exit_code = 1

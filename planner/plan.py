@@ -1,8 +1,9 @@
 """The solution: a plan with per-node arrays, derived forces, and its files.
 
-``profile.csv`` and ``summary.json`` follow INTERFACE.md; files are written to a
-temporary name in the output folder and renamed, so a reader never sees half a file and
-a failed run leaves the previous files as they were.
+``profile.csv`` and ``summary.json`` follow INTERFACE.md.  :meth:`Plan.write` writes the
+run's files as one whole set (:func:`planner.output.write_output_set`): the folder then
+holds this run's files and no other run's, a failed write leaves it as it was, and the
+files follow the umask.  ``summary.json`` lists the run's files under ``files``.
 """
 
 from __future__ import annotations
@@ -10,12 +11,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import tempfile
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .text import fixed
 
 J_PER_WH = 3600.0
 
@@ -137,14 +139,11 @@ class Plan:
         """``profile.csv`` as text."""
         columns = self.profile_columns()
         formats = {name: fmt for name, _, fmt in self.PROFILE_COLUMNS}
+        cells = {name: _column_text(formats.get(name, "{:d}"), values) for name, values in columns.items()}
         buffer = io.StringIO()
         writer = csv.writer(buffer, lineterminator="\n")
         writer.writerow(columns.keys())
-        for i in range(self.distance_m.size):
-            writer.writerow(
-                formats.get(name, "{:d}").format(values[i].item() if hasattr(values[i], "item") else values[i])
-                for name, values in columns.items()
-            )
+        writer.writerows(zip(*cells.values()))
         return buffer.getvalue()
 
     def summary(self) -> dict:
@@ -166,36 +165,65 @@ class Plan:
         result.update(self.summary_extra)
         return result
 
-    def write(self, out_dir, plot: bool = True) -> list[Path]:
-        """Write ``profile.csv``, ``summary.json`` and, with ``plot``, ``profile.png``.
-
-        Every file is first written whole to a temporary file in ``out_dir`` and then
-        renamed over its final name.
-        """
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        contents = {
-            "profile.csv": self.profile_csv().encode(),
-            "summary.json": (json.dumps(_jsonable(self.summary()), indent=2) + "\n").encode(),
-        }
+    def output_files(self, plot: bool = True) -> dict[str, bytes]:
+        """The run's files by name: ``profile.csv``, ``profile.png`` (with ``plot``) and
+        ``summary.json``, whose ``files`` lists them all (itself included)."""
+        contents = {"profile.csv": self.profile_csv().encode()}
         if plot:
             from .plot import plan_figure_png
 
             contents["profile.png"] = plan_figure_png(self)
-        staged = []
-        try:
-            for name, data in contents.items():
-                handle, temporary = tempfile.mkstemp(prefix=f".{name}.", dir=out)
-                with os.fdopen(handle, "wb") as stream:
-                    stream.write(data)
-                staged.append((temporary, out / name))
-            for temporary, final in staged:
-                os.replace(temporary, final)
-        finally:
-            for temporary, _ in staged:
-                if os.path.exists(temporary):
-                    os.unlink(temporary)
-        return [final for _, final in staged]
+        summary = self.summary()
+        summary["files"] = sorted([*contents, "summary.json"])
+        contents["summary.json"] = (json.dumps(_jsonable(summary), indent=2) + "\n").encode()
+        return contents
+
+    def write(self, out_dir, plot: bool = True) -> list[Path]:
+        """Write the run's files as the whole content of the folder ``out_dir``.
+
+        Parameters
+        ----------
+        out_dir : str or Path
+            The output folder, created if needed.  An earlier run's files there are
+            replaced, including a ``profile.png`` this run does not write; other files
+            in it are left alone.
+        plot : bool
+            Write ``profile.png`` too.
+
+        Returns
+        -------
+        list of Path
+            The files written.
+
+        Raises
+        ------
+        InputError
+            ``out_dir`` is a file, cannot be created or written, or a plan file's name
+            is a folder in it (nothing is written).
+        OutputError
+            A write failed (a full disk): nothing of this run is left behind.
+        """
+        return self.write_set(out_dir, plot).files
+
+    def write_set(self, out_dir, plot: bool = True):
+        """:meth:`write`, returning the :class:`planner.output.WrittenSet` (the files and
+        the earlier run's files replaced)."""
+        from .output import write_output_set
+
+        return write_output_set(out_dir, self.output_files(plot))
+
+
+_FIXED_FORMAT = re.compile(r"^\{:\.(\d+)f\}$")
+
+
+def _column_text(fmt: str, values) -> list[str]:
+    """One column's cells: fixed-point formats never write ``-0.000``."""
+    values = np.asarray(values)
+    match = _FIXED_FORMAT.match(fmt)
+    if match:
+        decimals = int(match.group(1))
+        return [fixed(value, decimals) for value in values.tolist()]
+    return [fmt.format(value) for value in values.tolist()]
 
 
 def _jsonable(value):

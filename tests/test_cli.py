@@ -157,7 +157,9 @@ def test_missing_scenario_file_exits_2(tmp_path):
 def test_infeasible_race_exits_1_with_the_energy_missing(tmp_path):
     scenario = tmp_path / "tiny_battery.toml"
     scenario.write_text(
-        '[route]\nbuiltin = "flat_track"\n\n[battery]\ncapacity_wh = 20\n\n[solar]\nmodel = "constant"\npower_w = 0\n'
+        '[route]\nbuiltin = "flat_track"\n\n[car]\nmass_kg = 338\ndrag_area_m2 = 0.11\nmu1 = 0.004\n'
+        'drive_efficiency = 0.9\nmax_drive_power_w = 5000\n\n[battery]\ncapacity_wh = 20\n\n'
+        '[solar]\nmodel = "constant"\npower_w = 0\n'
     )
     out = tmp_path / "out"
     result = run_planner("solve", scenario, "--out", out, "--quiet")
@@ -192,3 +194,101 @@ def test_python_m_planner_is_the_console_script():
     bad_script = run_planner("check", "no_such.toml", command=script)
     assert bad_module.returncode == bad_script.returncode == 2
     assert bad_module.stderr == bad_script.stderr
+
+
+# --------------------------------------------------------------------------------------
+# Checks before the solve: required keys, the scenario on its route, estimates, clocks
+# --------------------------------------------------------------------------------------
+REQUIRED_TOML = """\
+[car]
+mass_kg = 338
+drag_area_m2 = 0.11
+mu1 = 0.004
+drive_efficiency = 0.9
+max_drive_power_w = 5000
+[battery]
+capacity_wh = 400
+[solar]
+model = "constant"
+power_w = 600
+"""
+
+
+def test_a_missing_required_key_exits_2_naming_it(tmp_path):
+    scenario = tmp_path / "no_mass.toml"
+    scenario.write_text('[route]\nbuiltin = "flat_track"\n' + REQUIRED_TOML.replace("mass_kg = 338\n", ""))
+    result = run_planner("solve", scenario, "--out", tmp_path / "out", "--quiet")
+    assert result.returncode == 2
+    line = assert_one_clean_error_line(result)
+    assert line == f"planner: {scenario}: car.mass_kg is required and not given; give the total mass with driver, in kg."
+    assert not (tmp_path / "out").exists()
+
+
+def test_check_marks_defaults_prints_overrides_and_an_estimate():
+    result = run_planner("check", FLAT, "--set", "car.aux_power_w=25")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert "car.aux_power_w = 25 W" in lines, "a value from --set is not a default"
+    assert "car.lift_area_m2 = 0 m^2 (default)" in lines
+    assert "car.mass_kg = 338 kg (M_e = 354.9 kg)" in lines
+    estimate = [line for line in lines if line.startswith("estimate: ")]
+    assert len(estimate) == 1
+    # 20 km at 250 m steps, refined near the standing start: 92 nodes (the solve's own count)
+    assert estimate[0].startswith("estimate: 92 collocation nodes (refinement may grow them to 368); memory about ")
+
+
+def test_a_control_stop_beyond_the_finish_exits_2_naming_the_scenario(tmp_path):
+    scenario = tmp_path / "stops.toml"
+    scenario.write_text('[route]\nbuiltin = "flat_track"\n' + REQUIRED_TOML
+                        + '[race]\ncontrol_stops = [{distance_km = 25, name = "Nowhere"}]\n')
+    for command in (["check", scenario], ["solve", scenario, "--out", tmp_path / "out", "--quiet"]):
+        result = run_planner(*command)
+        assert result.returncode == 2
+        line = assert_one_clean_error_line(result)
+        assert line == (f"planner: {scenario}: race.control_stops[0] (Nowhere) at distance_km = 25 is not before the "
+                        "end of the route (20 km); give stops inside the route.")
+
+
+def test_an_unknown_builtin_route_exits_2_naming_the_scenario(tmp_path):
+    scenario = tmp_path / "where.toml"
+    scenario.write_text('[route]\nbuiltin = "nurburgring"\n' + REQUIRED_TOML)
+    result = run_planner("check", scenario)
+    assert result.returncode == 2
+    assert assert_one_clean_error_line(result).startswith(f'planner: {scenario}: route.builtin = "nurburgring" is not a built-in route')
+
+
+def test_a_message_without_its_file_is_given_the_scenario_s_name():
+    from types import SimpleNamespace
+
+    from planner.cli import _message
+    from planner.errors import InputError
+
+    args = SimpleNamespace(scenario=Path("race.toml"))
+    assert _message(InputError("race.control_stops[0]: too far."), args) == "race.toml: race.control_stops[0]: too far."
+    assert _message(InputError("routes/x.csv line 4: bad."), args) == "routes/x.csv line 4: bad."
+    assert _message(InputError("/tmp/a b/x.toml: bad."), args) == "/tmp/a b/x.toml: bad."
+
+
+def test_a_utc_start_puts_the_wsc_window_at_night_and_check_says_so():
+    wsc = ROOT / "routes" / "wsc.toml"
+    night = run_planner("check", wsc, "--set", "race.start=2023-10-22T08:30:00Z")
+    assert night.returncode == 0, night.stderr
+    line = assert_one_clean_error_line(night)
+    assert line.startswith(f"planner: warning: {wsc}: race.driving_window 08:00-17:00 is on race.start's clock (UTC+00:00) "
+                           "and is ")
+    assert "dark at the route's start (-12.46, 130.85; sunrise 20:" in line
+    assert line.endswith("is race.start written in the event's local time?")
+    day = run_planner("check", wsc)
+    assert day.returncode == 0 and not error_lines(day)
+
+
+def test_an_absurd_speed_limit_solves_in_bounded_memory(tmp_path):
+    import resource
+
+    out = tmp_path / "out"
+    result = run_planner("solve", FLAT, "--out", out, "--quiet", "--no-plot", "--set", "race.max_speed_kph=1e6")
+    assert result.returncode == 0, result.stderr
+    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss  # the largest child so far
+    assert peak_kb < 1_000_000, f"{peak_kb / 1e6:.1f} GB"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["max_speed_kph"] < 160.0, "5 kW against 0.11 m^2 of drag cannot go faster"

@@ -449,6 +449,7 @@ def test_unknown_builtin_names_the_available_ones():
     with pytest.raises(InputError) as info:
         load_builtin_route("nurburgring")
     assert "nurburgring" in str(info.value) and "hilly_road" in str(info.value)
+    assert str(info.value).startswith(f"{builtin_routes_dir()}: there is no built-in route named 'nurburgring'")
 
 
 def test_flat_track():
