@@ -74,6 +74,7 @@ Rules worth knowing:
 
 from __future__ import annotations
 
+import csv
 import datetime as _dt
 import difflib
 import json
@@ -1041,13 +1042,40 @@ def _given_keys(sections: dict[str, dict]) -> set[str]:
     return given
 
 
-def _check_required(reader: _Reader, given: set[str], solar_model: str | None) -> None:
+def _table_header(path: Path) -> list[str]:
+    """The column names of a table's header row ([] when it cannot be read: the table's
+    own reader says why, when the sun is built)."""
+    try:
+        with open(path, encoding="utf-8-sig", newline="") as stream:
+            for line in stream:
+                if line.strip() and not line.strip().startswith("#"):
+                    return [name.strip() for name in next(csv.reader([line]))]
+    except (OSError, UnicodeDecodeError, csv.Error):
+        pass
+    return []
+
+
+def _solar_keys(solar_model: str, solar_values: dict[str, Any]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The [solar] keys the model needs and those it takes optionally.
+
+    A table of ``power_w`` is the array's power already: it needs no array area and
+    efficiency (those apply to a table of ``irradiance_w_m2``).
+    """
+    needs, takes = _SOLAR_NEEDS[solar_model], _SOLAR_TAKES[solar_model]
+    if solar_model == "table" and "file" in solar_values:
+        header = _table_header(solar_values["file"])
+        if "power_w" in header and "irradiance_w_m2" not in header:
+            needs = ("file",)
+    return needs, takes
+
+
+def _check_required(reader: _Reader, given: set[str], solar_model: str | None, solar_values: dict[str, Any]) -> None:
     """Every required key, and every key the chosen sun model needs, must be stated."""
     missing = [(key, meaning) for key, meaning in _REQUIRED.items() if key not in given]
     if solar_model in _SOLAR_NEEDS:
         missing += [
             (f"solar.{key}", _SOLAR_KEY_MEANING[key])
-            for key in _SOLAR_NEEDS[solar_model]
+            for key in _solar_keys(solar_model, solar_values)[0]
             if f"solar.{key}" not in given
         ]
     if not missing:
@@ -1064,16 +1092,18 @@ def _check_required(reader: _Reader, given: set[str], solar_model: str | None) -
     reader.fail(f"{len(missing)} required keys are not given ({listed})")
 
 
-def _check_applicable(reader: _Reader, raw: dict[str, dict], solar_model: str) -> None:
+def _check_applicable(reader: _Reader, raw: dict[str, dict], solar_model: str, solar_values: dict[str, Any]) -> None:
     """A key that the chosen models do not use is an error, not silently ignored."""
     solar = raw["solar"]
-    taken = set(_SOLAR_NEEDS[solar_model]) | set(_SOLAR_TAKES[solar_model]) | {"model"}
+    needs, takes = _solar_keys(solar_model, solar_values)
     for key in solar:
-        if key not in taken:
-            uses = ", ".join(_SOLAR_NEEDS[solar_model] + _SOLAR_TAKES[solar_model])
+        if key not in set(needs) | set(takes) | {"model"}:
+            uses = ", ".join(needs + takes)
+            what = f'solar.model = "{solar_model}"'
+            if solar_model == "table" and needs == ("file",):
+                what += " with a power_w table"
             reader.fail(
-                f'{reader.name(f"solar.{key}", solar[key])} does not apply to solar.model = '
-                f'"{solar_model}", which takes {uses}; remove it'
+                f'{reader.name(f"solar.{key}", solar[key])} does not apply to {what}, which takes {uses}; remove it'
             )
     race = raw["race"]
     multiday = "driving_window" in race or "control_stops" in race
@@ -1107,8 +1137,8 @@ def _build(data: Any, reader: _Reader, overrides: list[str] | dict | None) -> Sc
     raw = {section: sections.get(section, {}) for section in _SCHEMA}
     given = _given_keys(sections)
     _build_route(reader, values["route"])
-    _check_required(reader, given, values["solar"].get("model"))
-    _check_applicable(reader, raw, values["solar"]["model"])
+    _check_required(reader, given, values["solar"].get("model"), values["solar"])
+    _check_applicable(reader, raw, values["solar"]["model"], values["solar"])
     scenario = Scenario(
         route=_build_route(reader, values["route"]),
         car=_build_car(reader, raw["car"], values["car"]),

@@ -1067,3 +1067,15 @@ def test_a_control_stop_as_long_as_the_window_is_refused_naming_the_file(tmp_pat
 def test_huge_numbers_are_shown_short():
     message = error_of(sections(car={"mass_kg": 10**300}), Path("s.toml"))
     assert len(message) < 120 and "1e300..." in message
+
+
+def test_a_power_table_needs_no_array_and_refuses_one(folder: Path):
+    source = folder / "scenario.toml"
+    write(folder, "power.csv", "# the array's own power\ntime_s,power_w\n0,800\n3600,900\n")
+    solar = {"model": "table", "file": "power.csv"}
+    assert scenario_from_dict({**REQUIRED_ONLY, "solar": solar}, source=source).solar.file == (folder / "power.csv").resolve()
+    message = error_of({**REQUIRED_ONLY, "solar": {**solar, "array_area_m2": 4}}, source)
+    assert 'solar.array_area_m2 = 4 does not apply to solar.model = "table" with a power_w table, which takes file' in message
+    write(folder, "irradiance_table.csv", "time_s,irradiance_w_m2\n0,800\n")
+    message = error_of({**REQUIRED_ONLY, "solar": {"model": "table", "file": "irradiance_table.csv"}}, source)
+    assert "2 required keys are not given (solar.array_area_m2" in message
