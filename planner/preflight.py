@@ -48,21 +48,25 @@ class ResourceEstimate:
     nodes : collocation nodes of the first mesh [-]
     memory_bytes : (low, high) peak memory, first mesh and fully refined mesh [bytes]
     seconds : (low, high) wall time of the first solve [s]
+    multiday : a race in days (solved again for each ordering of its stops tried)
     """
 
     nodes: int
     memory_bytes: tuple[float, float]
     seconds: tuple[float, float]
 
+    multiday: bool = False
+
     def text(self) -> str:
         """One line for ``planner check``."""
         low_mb, high_mb = (value / 1e6 for value in self.memory_bytes)
         low_s, high_s = self.seconds
+        again = "; a race in days has more (each day and stop is meshed on its own) and is solved once per ordering of its stops tried, usually 1 to 3" if self.multiday else ""
         return (
             f"estimate: {self.nodes:,} collocation nodes (refinement may grow them to "
             f"{REFINEMENT_GROWTH * self.nodes:,}); memory about {readable(low_mb, 2)} MB, up to "
             f"{readable(high_mb, 2)} MB; first solve roughly {_duration(low_s)} to {_duration(high_s)} "
-            "on a 2-core machine"
+            f"on a 2-core machine{again}"
         )
 
 
@@ -96,7 +100,8 @@ def estimate_resources(scenario, route) -> ResourceEstimate:
         BASE_MEMORY_BYTES + MEMORY_PER_NODE_BYTES * REFINEMENT_GROWTH * nodes,
     )
     seconds = tuple(SECONDS_PER_NODE_ITERATION * nodes * n for n in TYPICAL_ITERATIONS)
-    return ResourceEstimate(nodes, memory, seconds)
+    multiday = scenario.race.driving_window is not None or bool(scenario.race.control_stops)
+    return ResourceEstimate(nodes, memory, seconds, multiday)
 
 
 def _label(scenario) -> str:
