@@ -35,6 +35,8 @@ SECONDS_PER_NODE_ITERATION = 40e-6
 TYPICAL_ITERATIONS = (30, 200)
 #: The refinement may grow a mesh to this many times its first nodes [-].
 REFINEMENT_GROWTH = 4
+#: Most collocation nodes a first mesh may have: 1,000,000 nodes need about 60 GB [-].
+MAX_NODES = 1_000_000
 #: Share of the sampled driving window in the dark above which a warning is given [-].
 NIGHT_SHARE_WARNING = 0.25
 
@@ -114,9 +116,19 @@ def check_on_route(scenario, route) -> None:
     Raises
     ------
     InputError
-        naming the scenario file and the key: a control stop at or beyond the finish.
+        naming the scenario file and the key: a control stop at or beyond the finish, or
+        a ``route.step_m`` so small that the mesh would not fit in any machine.
     """
     length_km = route.length_m / 1000.0
+    nodes = route.length_m / scenario.route.step_m
+    if nodes > MAX_NODES:
+        needed_gb = MEMORY_PER_NODE_BYTES * nodes / 1e9
+        raise InputError(
+            f"{_label(scenario)}: route.step_m = {readable(scenario.route.step_m)} makes about "
+            f"{readable(nodes, 2)} collocation nodes on this {readable(length_km)} km route, which would need about "
+            f"{readable(needed_gb, 2)} GB; give route.step_m of at least {readable(route.length_m / MAX_NODES, 2)} m "
+            f"(at most {MAX_NODES:,} nodes)."
+        )
     stops = sorted(scenario.race.control_stops, key=lambda stop: stop.distance_km)
     for index, stop in enumerate(stops):
         if stop.distance_km * 1000.0 >= route.length_m:

@@ -260,6 +260,9 @@ _POWER = _Interval(0.0, 1e8, True, True)                 # W
 _FORCE = _Interval(0.0, 1e7, True, True)                 # N
 #: Below 1 Wh the battery's bounds and the re-simulation's rounding are of one size.
 _CAPACITY = _Interval(1.0, 1e8, True, True)              # Wh
+#: A fixed start or finish speed beyond this is a typo (a limit of 1e6 km/h is fine: the
+#: car's own top speed bounds the plan, but a start speed is where it begins).
+_START_SPEED = _Interval(0.0, 1000.0, True, True)        # km/h
 #: IPOPT's tolerance: looser than 1e-4 the plan is not an optimum worth the name (and
 #: the re-simulation refuses it round after round); tighter than 1e-12 is below rounding.
 _SOLVER_TOLERANCE = _Interval(1e-12, 1e-4, True, True)
@@ -332,8 +335,8 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
     },
     "race": {
         "start": _Key("start"),
-        "initial_speed_kph": _Key("speed", _NON_NEGATIVE, choices=("free",), unit="km/h"),
-        "final_speed_kph": _Key("speed", _NON_NEGATIVE, choices=("free", "initial"), unit="km/h"),
+        "initial_speed_kph": _Key("speed", _START_SPEED, choices=("free",), unit="km/h"),
+        "final_speed_kph": _Key("speed", _START_SPEED, choices=("free", "initial"), unit="km/h"),
         "max_speed_kph": _Key("number", _POSITIVE, unit="km/h"),
         "min_speed_kph": _Key("number", _NON_NEGATIVE, unit="km/h"),
         "driving_window": _Key("window"),

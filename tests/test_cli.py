@@ -292,3 +292,11 @@ def test_an_absurd_speed_limit_solves_in_bounded_memory(tmp_path):
     assert peak_kb < 1_000_000, f"{peak_kb / 1e6:.1f} GB"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["max_speed_kph"] < 160.0, "5 kW against 0.11 m^2 of drag cannot go faster"
+
+
+def test_a_step_too_small_for_any_machine_exits_2_before_meshing(tmp_path):
+    result = run_planner("check", FLAT, "--set", "route.step_m=1e-9")
+    assert result.returncode == 2
+    line = assert_one_clean_error_line(result)
+    assert line == (f"planner: {FLAT}: route.step_m = 1.000e-09 makes about 2.0e+13 collocation nodes on this 20 km route, "
+                    "which would need about 1.2e+09 GB; give route.step_m of at least 0.02 m (at most 1,000,000 nodes).")
