@@ -141,12 +141,18 @@ class Battery:
 
 @dataclass
 class Solar:
-    """The sun model; ``model`` and the keys it needs are required, the others are None."""
+    """The sun model.
+
+    A scenario file or dict must state ``model`` and the keys that model needs (the
+    loader refuses it otherwise, and refuses keys the model does not use); the values
+    below only serve code that builds a ``Solar`` directly, such as the sun models' own
+    tests.
+    """
 
     model: str                        # "constant" | "clear-sky" | "table"
-    power_w: float | None = None      # constant: power into the battery bus [W]
-    array_area_m2: float | None = None    # clear-sky / irradiance table [m^2]
-    array_efficiency: float | None = None  # array and MPPT, irradiance -> bus [-]
+    power_w: float = 800.0            # constant: power into the battery bus [W]
+    array_area_m2: float = 4.0        # clear-sky / irradiance table [m^2]
+    array_efficiency: float = 0.24    # array and MPPT, irradiance -> bus [-]
     array_tilt_deg: float = 0.0       # tilt of the array from horizontal while driving [deg]
     file: Path | None = None          # table: forecast CSV
 
@@ -1351,6 +1357,8 @@ def _describe_solar(solar: Solar, mark: _Marks) -> list[str]:
         f"{_number_text(solar.array_efficiency)}"
     )
     if solar.model == "table":
+        if "solar.array_area_m2" not in mark.given:
+            return [f"solar: table {solar.file} of the array's power"]
         return [f"solar: table {solar.file}, {array}"]
     tilt = f"tilt {_quantity(solar.array_tilt_deg, 'deg')}{mark('solar.array_tilt_deg')}"
     return [f"solar: clear-sky, {array}, {tilt}"]

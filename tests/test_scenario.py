@@ -1080,3 +1080,9 @@ def test_a_power_table_needs_no_array_and_refuses_one(folder: Path):
     write(folder, "irradiance_table.csv", "time_s,irradiance_w_m2\n0,800\n")
     message = error_of({**REQUIRED_ONLY, "solar": {"model": "table", "file": "irradiance_table.csv"}}, source)
     assert "2 required keys are not given (solar.array_area_m2" in message
+
+
+def test_check_describes_a_power_table_without_an_array(folder: Path):
+    write(folder, "power.csv", "time_s,power_w\n0,800\n3600,900\n")
+    scenario = scenario_from_dict({**REQUIRED_ONLY, "solar": {"model": "table", "file": "power.csv"}}, source=folder / "s.toml")
+    assert f"solar: table {(folder / 'power.csv').resolve()} of the array's power" in describe_scenario(scenario)
