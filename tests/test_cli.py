@@ -269,17 +269,19 @@ def test_a_message_without_its_file_is_given_the_scenario_s_name():
     assert _message(InputError("/tmp/a b/x.toml: bad."), args) == "/tmp/a b/x.toml: bad."
 
 
-def test_a_utc_start_puts_the_wsc_window_at_night_and_check_says_so():
+def test_a_utc_start_puts_the_wsc_window_at_night_and_check_says_so(capsys):
+    from planner.cli import main
+
     wsc = ROOT / "routes" / "wsc.toml"
-    night = run_planner("check", wsc, "--set", "race.start=2023-10-22T08:30:00Z")
-    assert night.returncode == 0, night.stderr
-    line = assert_one_clean_error_line(night)
-    assert line.startswith(f"planner: warning: {wsc}: race.driving_window 08:00-17:00 is on race.start's clock (UTC+00:00) "
-                           "and is ")
-    assert "dark at the route's start (-12.46, 130.85; sunrise 20:" in line
-    assert line.endswith("is race.start written in the event's local time?")
-    day = run_planner("check", wsc)
-    assert day.returncode == 0 and not error_lines(day)
+    assert main(["check", str(wsc), "--set", "race.start=2023-10-22T08:30:00Z"]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1
+    # 08:00-17:00 UTC is 17:30-02:30 in Darwin: 85 % of it after sunset
+    assert lines[0] == (f"planner: warning: {wsc}: race.driving_window 08:00-17:00 is on race.start's clock (UTC+00:00) "
+                        "and is 85 % dark at the route's start (-12.46, 130.85; sunrise 20:49 and sunset 09:14 on that "
+                        "clock); is race.start written in the event's local time?")
+    assert main(["check", str(wsc)]) == 0
+    assert not capsys.readouterr().err.strip(), "08:00-17:00 ACST is daylight in Darwin"
 
 
 def test_an_absurd_speed_limit_solves_in_bounded_memory(tmp_path):
