@@ -53,6 +53,15 @@ Besides the keys of INTERFACE.md, these are understood (all optional)::
 
 Rules worth knowing:
 
+* Required (an error naming every missing key): ``route.file`` or ``route.builtin``;
+  ``car.mass_kg``, ``car.drag_area_m2`` (or ``drag_coefficient`` with
+  ``frontal_area_m2``), ``car.mu1``, ``car.drive_efficiency``, ``car.max_drive_power_w``;
+  ``battery.capacity_wh``; ``solar.model`` and its keys (``power_w``; ``array_area_m2`` and
+  ``array_efficiency``; ``file``, with the array keys for a table of irradiance).  Every
+  other key has a documented default; :attr:`Scenario.given` says which were stated.
+* A key the chosen model does not use is an error (``solar.power_w`` with clear-sky, a
+  parked tilt without stops, a constant wind beside a wind file), and so is lift that
+  would carry the car's weight within its speeds.
 * Paths (``route.file``, ``solar.file``, ``environment.wind_file``) are relative to the
   scenario file's folder (to the working folder for a dict without ``source``) and must
   exist.
@@ -61,7 +70,8 @@ Rules worth knowing:
   the clock: ``solar.model = "clear-sky"`` or a ``driving_window``.
 * Integers are fine where a number is expected; ``true``/``false`` are not numbers; ``nan``
   and ``inf`` are refused.
-* ``regen_efficiency = 0`` means no regeneration; ``max_regen_force_n`` is then ignored.
+* ``regen_efficiency = 0`` means no regeneration; ``max_regen_force_n`` is then ignored
+  (``planner check`` says so).
 * ``air_density_kg_m3`` and ``air_pressure_pa``/``air_temperature_k`` are alternatives; giving
   both forms is an error, as it is for ``drag_area_m2``/``drag_coefficient`` and
   ``lift_area_m2``/``lift_coefficient``.
