@@ -21,8 +21,6 @@ import numpy as np
 from planner import physics
 from planner.scenario import scenario_from_dict
 
-#: Tolerance on re-integrated time (of the total) and final energy (of the throughput) [-].
-CONSISTENCY_TOLERANCE = 1e-3
 #: Relative slack on the motor's force and power limits [-].
 LIMIT_RELATIVE_TOLERANCE = 1e-6
 #: Slack on speed limits [m s^-1].
@@ -248,31 +246,316 @@ def node_speed_caps(route, distance_m, max_speed_kph) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------
-# The check of a plan
+# The independent check of a plan: eq. 2.18 integrated in time from the plan's forces
 # --------------------------------------------------------------------------------------
-def assert_consistent(plan, scenario, route, substeps: int = SUBSTEPS) -> dict:
-    """Assert that a plan is what driving its speed profile on the route gives.
+#: Relative and absolute tolerances of the time-domain integration (scipy DOP853) [-].
+ODE_RTOL = 1e-10
+ODE_ATOL = 1e-10
+#: Default tolerances of :func:`assert_consistent` [-]: the arrival time (of the plan's
+#: total), the final battery energy (of the energy throughput) and the wheel work the
+#: plan's forces fail to do (of the wheel work).  Tests that know what their mesh
+#: achieves assert tighter values (see tests/test_solve.py).
+CONSISTENCY_TOLERANCE = 1e-3
+WORK_TOLERANCE = 1e-3
 
-    Checks, against :func:`reintegrate` of the plan's node speeds: the arrival time within
-    0.1 % of the plan's total, the final battery energy within 0.1 % of the energy
-    throughput; and on the plan itself: speed limits (+1e-6 m/s), the motor's force and
-    power (1e-6 relative), the state of charge above ``min_soc`` (-1e-6) at the nodes and
-    ``final_soc`` at the finish, the boundary speeds, and no node that both drives and
-    brakes (the smaller of the two at most 1e-3 of the largest drive force).
+
+@dataclass
+class ForwardRun:
+    """The plan's wheel forces driven forward in time, one plan segment at a time.
+
+    A segment runs from one plan point to the next: a trapezoidal interval, or half a
+    Hermite-Simpson interval (node to midpoint, midpoint to node).
+
+    Attributes
+    ----------
+    start_m, length_m : where each segment starts, and its length [m]
+    plan_time_s : the plan's time over each segment [s]
+    time_s : the integrated time to the segment's end (to where the car stopped, if it
+        stopped short) [s]
+    end_speed_sq : the integrated ``v^2`` at the segment's end [m^2 s^-2]; negative when
+        the car stopped short of it (the ``v^2`` it would need, extrapolated linearly)
+    kinetic_deficit_j : ``M_e (v_plan^2 - v_end^2) / 2``: the wheel work the plan's forces
+        fail to do over each segment (negative: they do too much) [J]
+    energy_j : battery energy at the plan points: the integrated battery power, plus what
+        the kinetic deficit would draw (through the drive efficiency, or the regeneration
+        it would forgo), never above ``max_soc`` [J]
+    throughput_j : sum of each segment's |battery energy change| [J]
+    wheel_work_j : sum over segments of (|F| + D + R + |W_x|) ds at the plan's forces and
+        speeds, the scale of the work error [J]
+    """
+
+    start_m: np.ndarray
+    length_m: np.ndarray
+    plan_time_s: np.ndarray
+    time_s: np.ndarray
+    end_speed_sq: np.ndarray
+    kinetic_deficit_j: np.ndarray
+    energy_j: np.ndarray
+    throughput_j: float
+    wheel_work_j: float
+
+    @property
+    def total_time_s(self) -> float:
+        return float(np.sum(self.time_s))
+
+    @property
+    def final_energy_j(self) -> float:
+        return float(self.energy_j[-1])
+
+    @property
+    def work_error(self) -> float:
+        """Sum of |kinetic deficit| over the wheel work [-]."""
+        return float(np.sum(np.abs(self.kinetic_deficit_j)) / max(self.wheel_work_j, 1e-9))
+
+    @property
+    def force_residual_n(self) -> np.ndarray:
+        """Per segment, the constant force missing from the plan's to reach its end speed [N]."""
+        return self.kinetic_deficit_j / self.length_m
+
+
+def plan_has_interval_controls(plan) -> bool:
+    """True when the plan's forces are constant over each interval (trapezoidal).
+
+    Such a plan carries ``node_wheel_force_n`` (the node's mean of its two intervals'
+    forces); each node's drive, regeneration and brake force is that of the interval it
+    starts.  Otherwise (Hermite-Simpson, midpoints interleaved) the forces are node
+    values, linear in distance in between.
+    """
+    return getattr(plan, "node_wheel_force_n", None) is not None
+
+
+def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
+    """Integrate eq. 2.18 in time from the plan's forces, each segment from the plan's speed.
+
+    ``M_e dV/dt = F(s) - D(V) - R(V, alpha) - W sin(alpha(s))`` and ``ds/dt = V``, with
+    ``sin(alpha) = dz/ds`` of the route's own elevation (``route.elevation_at``, linear
+    between the route's points, so its slope is exact and piecewise constant), the forces
+    from :func:`planner.physics.road_load` (still air), and the battery's traction power
+    ``F_d V / eta_d - F_r V eta_r`` integrated alongside; the bus (``aux - solar``, a
+    constant sun) adds its power times the integrated time.  All segments are integrated
+    at once (one ``solve_ivp`` call over a vector state, DOP853) for the longest segment's
+    time and more, and each segment's arrival at its end is found on the dense output.
+
+    Why per segment: a force held from the plan does not reproduce the node speeds
+    exactly (the transcription's quadrature of drag and rolling resistance differs from
+    the integral), so a single forward run over the race drifts away from the profile and
+    then measures its own drift.  Started at each segment's planned speed, the run
+    measures each segment's local error, which shrinks with the mesh: the time taken, and
+    the end speed, expressed as the wheel work missing (``kinetic_deficit_j``).
+
+    A car that stops inside a segment (a braking force held too long, a climb too steep
+    for the force) stops there; a car at rest does not roll back.
 
     Parameters
     ----------
-    plan : :class:`planner.plan.Plan` or an object with the same node arrays
-        (``distance_m``, ``speed_mps``, ``time_s``, ``energy_j``, ``drive_force_n``,
-        ``regen_force_n``, ``brake_force_n``)
-    scenario : the scenario solved
-    route : the route solved
-    substeps : sub-steps per interval of the re-integration [-]
+    plan : :class:`planner.plan.Plan` or an object with its node arrays
+    scenario : the scenario solved (constant sun, still air)
+    route : the :class:`planner.route.Route` solved
+    rtol : relative tolerance of the integration [-]
 
     Returns
     -------
-    dict with the measured ``time_error`` and ``energy_error`` [-], the re-integration
-    ``run`` and its ``throughput_wh``
+    :class:`ForwardRun`
+    """
+    from scipy.integrate import solve_ivp
+
+    car, battery = scenario.car, scenario.battery
+    assert scenario.environment.wind_speed_mps == 0.0 and scenario.environment.wind_file is None, (
+        "the test check assumes still air"
+    )
+    solar = solar_power_of(scenario)
+    s = np.asarray(plan.distance_m, dtype=float)
+    v = np.asarray(plan.speed_mps, dtype=float)
+    clock = np.asarray(plan.time_s, dtype=float)
+    forces = [np.asarray(getattr(plan, name), dtype=float) for name in ("drive_force_n", "regen_force_n", "brake_force_n")]
+    if plan_has_interval_controls(plan):
+        # each node carries the force of the interval it starts: constant over it
+        thirds = [(f[:-1], f[:-1], f[:-1]) for f in forces]
+    else:
+        # nodes and interval midpoints interleaved: each interval holds the Simpson mean
+        # of its node, midpoint and next node forces, the work the collocation counts.
+        # (Read as a quadratic in distance, the node and midpoint forces may ring,
+        # alternating about that mean where the collocation conditions cannot see it:
+        # +-7 N about 37 N at a 60 km/h cruise, which driven as given costs 6e-4 in time.)
+        means = [(f[:-1:2] + 4.0 * f[1::2] + f[2::2]) / 6.0 for f in forces]
+        thirds = [(m, m, m) for m in means]
+        s, v, clock = s[::2], v[::2], clock[::2]
+    (drive_a, drive_m, drive_b), (regen_a, regen_m, regen_b), (brake_a, brake_m, brake_b) = thirds
+    regen_efficiency = car.regen_efficiency
+    start, length = s[:-1], np.diff(s)
+    n = length.size
+    plan_dt = np.diff(clock)
+    mass_e = car.effective_mass_kg
+    weight = car.mass_kg * physics.STANDARD_GRAVITY
+
+    # The route's own elevation (linear between its points).  Its slope jumps at every
+    # route point, a discontinuity in dV/dt that would cost the integrator thousands of
+    # tiny steps; eq. 2.18 is integrated in the equivalent form of the work-energy
+    # theorem instead (eq. 2.18 times V, with W sin(alpha) V = W dz/dt exactly):
+    # d/dt (M_e V^2 / 2 + W z(s)) = (F - D - R) V, whose right-hand side is continuous.
+    # Rolling resistance's normal force W cos(alpha) takes the route's continuous grade
+    # (route.grade_at): its cos(alpha) differs from the exact one by about g dg, some
+    # 1e-5 of R.
+    def elevation_rise(x):
+        return route.elevation_at(start + x) - route.elevation_at(start)
+
+    def loads(position, speed):
+        drag, rolling, _ = physics.road_load(
+            speed,
+            physics.climb_angle(route.grade_at(position)),
+            mass=car.mass_kg,
+            drag_area=car.drag_area_m2,
+            lift_area=car.lift_area_m2,
+            mu1=car.mu1,
+            mu2=car.mu2_s_per_m,
+            density=scenario.environment.density,
+        )
+        return drag, rolling
+
+    def wheel_forces(x):
+        u = np.clip(x / length, 0.0, 1.0)
+        # Lagrange weights of the quadratic through u = 0, 1/2, 1 (all three equal for
+        # interval-constant forces); a force never changes sign between its nodes
+        weights = (2.0 * (u - 0.5) * (u - 1.0), -4.0 * u * (u - 1.0), 2.0 * u * (u - 0.5))
+        return tuple(
+            np.maximum(weights[0] * a + weights[1] * m + weights[2] * b, 0.0)
+            for a, m, b in ((drive_a, drive_m, drive_b), (regen_a, regen_m, regen_b), (brake_a, brake_m, brake_b))
+        )
+
+    def speed_of(x, mechanical):
+        kinetic = mechanical - weight * elevation_rise(x)
+        return np.sqrt(np.maximum(2.0 * kinetic / mass_e, 0.0))
+
+    def rates(_, y):
+        x, mechanical = y[:n], y[n : 2 * n]
+        speed = speed_of(x, mechanical)
+        drive, regen, brake = wheel_forces(x)
+        drag, rolling = loads(start + x, speed)
+        traction = physics.battery_power(
+            drive, regen, speed, drive_efficiency=car.drive_efficiency,
+            regen_efficiency=regen_efficiency, aux_power=0.0, solar_power=0.0,
+        )
+        return np.concatenate([speed, (drive - regen - brake - drag - rolling) * speed, -traction])
+
+    def net_force(x, speed):
+        """F - D - R - W sin(alpha) [N] at (x, speed), the slope of the route's elevation there."""
+        drive, regen, brake = wheel_forces(x)
+        drag, rolling = loads(start + x, speed)
+        rise = (elevation_rise(x + 1e-3) - elevation_rise(np.maximum(x - 1e-3, 0.0))) / (x + 1e-3 - np.maximum(x - 1e-3, 0.0))
+        return drive - regen - brake - drag - rolling - weight * rise
+
+    # A segment that starts at rest (a standing start, a start after a stop) has V = 0
+    # and no kinetic energy, where the energy form stands still: it starts at a small
+    # time delta with the motion of the net force at rest, x = a delta^2 / 2, V = a delta
+    # (its error is of order delta^3), and delta is added to its time.
+    delta = np.zeros(n)
+    x0 = np.zeros(n)
+    at_rest = v[:-1] <= 0.0
+    if np.any(at_rest):
+        a0 = np.maximum(net_force(np.zeros(n), np.zeros(n)) / mass_e, 0.0)
+        delta = np.where(at_rest & (a0 > 0.0), 1e-4, 0.0)
+        x0 = 0.5 * a0 * delta**2
+    v0 = np.where(at_rest, np.where(delta > 0.0, a0 * delta if np.any(at_rest) else 0.0, 0.0), v[:-1])
+    y0_mechanical = 0.5 * mass_e * v0**2 + weight * elevation_rise(x0)
+    horizon = 2.0 * float(np.max(plan_dt)) + 1.0
+    y0 = np.concatenate([x0, y0_mechanical, np.zeros(n)])
+    scale_energy = np.maximum(0.5 * mass_e * np.max(v) ** 2 + weight * np.ptp(route.elevation_m), 1.0)
+    atol = np.concatenate([np.full(n, 1e-7), np.full(n, ODE_ATOL * scale_energy), np.full(n, ODE_ATOL * scale_energy)])
+    run = solve_ivp(rates, (0.0, horizon), y0, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
+    assert run.status == 0, f"the time-domain integration failed: {run.message}"
+    grid = np.linspace(0.0, horizon, 801)
+    on_grid = run.sol(grid)
+    beyond = on_grid[:n] >= length[:, None]
+    arrived = beyond.any(axis=1)
+    rows = np.arange(n)
+
+    # arrival: the first grid time past the end, then Newton's method on x(t) = length
+    first = np.argmax(beyond, axis=1)
+    tau = np.where(arrived, grid[np.maximum(first, 1)], horizon)
+    for _ in range(8):
+        state = run.sol(tau)
+        x, mechanical = state[:n][rows, rows], state[n : 2 * n][rows, rows]
+        step = np.where(arrived, (x - length) / np.maximum(speed_of(x, mechanical), 1e-9), 0.0)
+        tau = np.clip(tau - step, 0.0, horizon)
+    state = run.sol(tau)
+    x, mechanical, traction_energy = (state[i * n : (i + 1) * n][rows, rows] for i in range(3))
+    end_speed_sq = np.where(arrived, speed_of(length, mechanical) ** 2, 0.0)
+    for k in np.flatnonzero(~arrived):
+        # stopped short (or too slow): when it stopped, and the v^2 it would have needed
+        # at the end, extrapolated with the deceleration at the stop
+        low, high = 0.0, horizon
+        for _ in range(60):
+            middle = 0.5 * (low + high)
+            y = run.sol(middle)
+            moving = speed_of(np.full(n, y[k]), np.full(n, y[n + k]))[k] > 1e-6
+            low, high = (middle, high) if moving else (low, middle)
+        tau[k] = high
+        stop = run.sol(high)
+        x[k], traction_energy[k] = stop[k], stop[2 * n + k]
+        net = net_force(np.full(n, x[k]), np.zeros(n))[k]
+        end_speed_sq[k] = 2.0 * min(float(net), -1e-9) / mass_e * (length[k] - x[k])
+    tau = tau + delta
+    deficit = 0.5 * mass_e * (v[1:] ** 2 - end_speed_sq)
+
+    # what the deficit would draw from the battery: more (less) drive where the segment
+    # drives, less (more) regeneration where it regenerates, nothing where the friction
+    # brake takes it or an excess is braked away
+    drive_mean = (drive_a + 4.0 * drive_m + drive_b) / 6.0
+    regen_mean = (regen_a + 4.0 * regen_m + regen_b) / 6.0
+    brake_mean = (brake_a + 4.0 * brake_m + brake_b) / 6.0
+    drives = (drive_mean > 0.0) | ((deficit > 0.0) & (regen_mean <= 0.0) & (brake_mean <= 0.0))
+    correction = np.where(drives, deficit / car.drive_efficiency, np.where(regen_mean > 0.0, deficit * regen_efficiency, 0.0))
+    bus = (car.aux_power_w - solar) * tau
+    change = traction_energy - correction - bus
+    energy = np.empty(n + 1)
+    energy[0] = battery.initial_soc * battery.capacity_j
+    ceiling = battery.max_soc * battery.capacity_j
+    for k in range(n):
+        energy[k + 1] = min(energy[k] + change[k], max(ceiling, energy[k]))
+
+    drag, rolling = loads(start + 0.5 * length, 0.5 * (v[:-1] + v[1:]))
+    along = weight * np.diff(route.elevation_at(s)) / length
+    force_sum = drive_mean + regen_mean + brake_mean
+    wheel_work = float(np.sum((force_sum + np.abs(drag) + rolling + np.abs(along)) * length))
+    throughput = float(np.sum(np.abs(change)))
+    return ForwardRun(start, length, plan_dt, tau, end_speed_sq, deficit, energy, throughput, wheel_work)
+
+
+def assert_consistent(
+    plan,
+    scenario,
+    route,
+    time_tolerance: float = CONSISTENCY_TOLERANCE,
+    energy_tolerance: float = CONSISTENCY_TOLERANCE,
+    work_tolerance: float = WORK_TOLERANCE,
+) -> dict:
+    """Assert that a plan is what its own forces give when driven on the route.
+
+    The plan's forces are driven forward in time segment by segment
+    (:func:`drive_forward`, eq. 2.18 with scipy on the route's elevation); asserted:
+
+    - time: the segments' integrated times add up to the plan's arrival time within
+      ``time_tolerance`` of it.  Catches a wrong time-per-interval formula (e.g. ds / v_a
+      instead of 2 ds / (v_a + v_b)), a clock that skips stops, a missing ``M_e``;
+    - work: the wheel work the plan's forces fail to do (or do in excess) to reach the
+      plan's speeds, summed in absolute value, within ``work_tolerance`` of the wheel
+      work.  Catches any error in the force balance of the transcription: a wrong sign
+      on gravity, drag counted twice or not at all, a wrong effective mass, a missing
+      rolling term, forces read from the wrong interval;
+    - energy: the battery at the finish, integrated (plus what the missing work would
+      draw), within ``energy_tolerance`` of the energy throughput.  Catches a wrong
+      efficiency, a wrong sign on regeneration, solar or aux counted wrongly, a battery
+      that overfills above ``max_soc``;
+
+    and on the plan itself: speed limits (+1e-6 m/s), the motor's force and power (1e-6
+    relative), the state of charge above ``min_soc`` (-1e-6) at the nodes and
+    ``final_soc`` at the finish, the boundary speeds, and no node that both drives and
+    brakes (the smaller of the two at most 1e-3 of the largest drive force).
+
+    Returns
+    -------
+    dict with the measured ``time_error``, ``energy_error`` and ``work_error`` [-], the
+    largest ``force_residual_n`` [N], the forward ``run`` and its ``throughput_wh``
     """
     car, battery, race = scenario.car, scenario.battery, scenario.race
     assert not race.driving_window and not race.control_stops, "one stretch only"
@@ -287,19 +570,32 @@ def assert_consistent(plan, scenario, route, substeps: int = SUBSTEPS) -> dict:
     assert np.all(np.diff(s) > 0.0), "node distances strictly increase"
     assert np.all(np.isfinite(v)) and np.all(v >= 0.0), "speeds are finite and non-negative"
 
-    run = reintegrate(s, v, scenario, route, regen_share=plan_regen_share(plan), substeps=substeps)
+    run = drive_forward(plan, scenario, route)
     plan_time = float(plan.time_s[-1] - plan.time_s[0])
     time_error = abs(run.total_time_s - plan_time) / plan_time
     energy_error = abs(run.final_energy_j - energy[-1]) / max(run.throughput_j, 1e-9)
-    assert time_error <= CONSISTENCY_TOLERANCE, (
-        f"re-integrated time {run.total_time_s:.3f} s against the plan's {plan_time:.3f} s "
-        f"({time_error:.3%})"
+    work_error = run.work_error
+    residual = float(np.max(np.abs(run.force_residual_n)))
+    measured = (f"time {time_error:.2e}, energy {energy_error:.2e}, work {work_error:.2e}, "
+                f"largest force residual {residual:.3f} N")
+    print(f"\nforward check: {measured}")
+    assert time_error <= time_tolerance, (
+        f"driven forward, the plan's forces arrive in {run.total_time_s:.3f} s against its {plan_time:.3f} s ({measured})"
     )
-    assert energy_error <= CONSISTENCY_TOLERANCE, (
-        f"re-integrated final energy {run.final_energy_j / J_PER_WH:.3f} Wh against the plan's "
-        f"{energy[-1] / J_PER_WH:.3f} Wh, {energy_error:.3%} of the {run.throughput_j / J_PER_WH:.1f} Wh throughput"
+    assert work_error <= work_tolerance, (
+        f"driven forward, the plan's forces miss its speeds by {work_error:.3%} of the wheel work ({measured})"
+    )
+    assert energy_error <= energy_tolerance, (
+        f"driven forward, the battery ends at {run.final_energy_j / J_PER_WH:.3f} Wh against the plan's "
+        f"{energy[-1] / J_PER_WH:.3f} Wh, {energy_error:.3%} of the {run.throughput_j / J_PER_WH:.1f} Wh throughput ({measured})"
     )
     assert abs(energy[0] - battery.initial_soc * capacity) <= 1e-6 * capacity, "the plan starts at initial_soc"
+    floor = battery.min_soc * capacity - energy_tolerance * run.throughput_j
+    assert np.min(run.energy_j) >= floor, (
+        f"driven forward, the battery reaches {np.min(run.energy_j) / J_PER_WH:.3f} Wh at a node, below min_soc {battery.min_soc}"
+    )
+    ceiling = battery.max_soc * capacity * (1.0 + SOC_TOLERANCE)
+    assert np.max(energy) <= ceiling, f"the plan's battery rises to {np.max(energy) / J_PER_WH:.3f} Wh, above max_soc"
 
     caps = node_speed_caps(route, s, race.max_speed_kph)
     worst = int(np.argmax(v - caps))
@@ -315,14 +611,6 @@ def assert_consistent(plan, scenario, route, substeps: int = SUBSTEPS) -> dict:
     soc = energy / capacity
     assert np.min(soc) >= battery.min_soc - SOC_TOLERANCE, f"SOC {np.min(soc):.8f} below {battery.min_soc}"
     assert soc[-1] >= battery.final_soc - SOC_TOLERANCE, f"final SOC {soc[-1]:.8f} below {battery.final_soc}"
-    # at the nodes, the re-integrated battery stays above the floor within the energy
-    # tolerance (between nodes only the nodes are constrained, so it is not checked there)
-    floor = battery.min_soc * capacity - CONSISTENCY_TOLERANCE * run.throughput_j
-    at_nodes = run.energy_j[::substeps]
-    assert np.min(at_nodes) >= floor, (
-        f"the re-integrated battery reaches {np.min(at_nodes) / J_PER_WH:.3f} Wh at a node, "
-        f"below min_soc {battery.min_soc}"
-    )
 
     overlap = np.minimum(drive, braking)
     worst = int(np.argmax(overlap))
@@ -340,6 +628,8 @@ def assert_consistent(plan, scenario, route, substeps: int = SUBSTEPS) -> dict:
     return {
         "time_error": time_error,
         "energy_error": energy_error,
+        "work_error": work_error,
+        "force_residual_n": residual,
         "run": run,
         "throughput_wh": run.throughput_j / J_PER_WH,
     }

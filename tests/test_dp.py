@@ -16,7 +16,6 @@ from planner.dp import (
     dp_minimum_time,
     interval_forces,
     plan_intervals,
-    road_load_total,
 )
 from planner.errors import InputError
 from planner.physics import road_load
@@ -39,7 +38,6 @@ CAR = dict(
     aux_power_w=100.0,
     solar_power_w=800.0,
 )
-LOAD_KEYS = ("mass_kg", "drag_area_m2", "lift_area_m2", "mu1", "mu2_s_per_m", "density_kg_m3")
 
 
 def car_with(**changes):
@@ -97,13 +95,6 @@ def test_interval_forces_by_hand():
     # Both speeds zero: no finite time, infeasible.
     f = interval_forces(0.0, 0.0, 100.0, 40.0, 40.0, **kwargs)
     assert np.isinf(f.time_s) and not bool(f.feasible)
-
-
-def test_road_load_total_is_physics_sum():
-    speed, grade = np.array([0.0, 5.0, 25.0]), np.array([0.0, 0.03, -0.05])
-    expected = load_of(CAR, speed, grade)
-    got = road_load_total(speed, grade, **{k: CAR[k] for k in LOAD_KEYS})
-    np.testing.assert_allclose(got, expected, rtol=1e-14)
 
 
 # --------------------------------------------------------------------------------------

@@ -127,7 +127,9 @@ def test_flat_energy_limited_optimum_is_the_energy_balance_speed(transcription, 
     budget = scenario.battery.capacity_j
     expected_speed = energy_balance_speed(scenario, length, budget)
     plan = solve(scenario, route, SolveOptions(quiet=True, step_m=1000.0, global_guess=False))
-    assert_consistent(plan, scenario, route)
+    # a cruise: both transcriptions are exact up to IPOPT's tolerance (measured at most
+    # 8.5e-7 in energy, 6.2e-8 in time, 1.2e-7 in work)
+    assert_consistent(plan, scenario, route, time_tolerance=1e-5, energy_tolerance=1e-5, work_tolerance=1e-5)
 
     expected_time = length / expected_speed
     print(f"\n{transcription}, {ends}: plan {plan.total_time_s:.4f} s, energy balance {expected_time:.4f} s "
@@ -169,6 +171,12 @@ def standing_start_time_s(scenario, length_m, cap_mps):
     return t_cap + (length_m - x_cap) / cap_mps
 
 
+#: What each transcription achieves on the standing start at 250 m steps (refined), with
+#: a margin of about 2x: measured +5.2e-4 (trapezoidal: the power limit's corner inside an
+#: interval) and -3e-6 (Hermite-Simpson) [-].
+STANDING_START_TOLERANCE = {"trapezoidal": 1e-3, "hermite-simpson": 3e-5}
+
+
 @pytest.mark.parametrize("transcription", TRANSCRIPTIONS)
 def test_standing_start_matches_time_domain_integration(transcription):
     length, cap_kph = 5_000.0, 100.0
@@ -184,7 +192,7 @@ def test_standing_start_matches_time_domain_integration(transcription):
     assert_consistent(plan, scenario, route)
     difference = (plan.total_time_s - expected) / expected
     print(f"\n{transcription}: plan {plan.total_time_s:.4f} s, ODE {expected:.4f} s, {difference:+.4%}")
-    assert abs(difference) <= 5e-3
+    assert abs(difference) <= STANDING_START_TOLERANCE[transcription]
     # the car reaches the cap and cruises there to the finish (to the solver's own accuracy:
     # a free final speed at an active bound carries almost no weight in the objective, and
     # IPOPT stops within about 1e-7 of it relative, 3e-6 m/s here)
@@ -231,6 +239,10 @@ def forward_backward_time_s(scenario, route, step_m=0.5):
     return float(np.sum(2.0 * h / (v[1:] + v[:-1])))
 
 
+#: What each transcription achieves against the forward-backward pass at 250 m steps
+#: (refined): measured +8.1e-4 (trapezoidal) and +2.9e-4 (Hermite-Simpson), the corners
+#: where full power or full braking meets a limit falling inside intervals [-].
+SPEED_LIMIT_TOLERANCE = {"trapezoidal": 1.5e-3, "hermite-simpson": 6e-4}
 SPEED_LIMIT_ROUTE = {"points": [0.0, 3_000.0, 5_000.0, 8_000.0, 10_000.0], "limits": [80.0, 50.0, 100.0, 60.0, 60.0]}
 
 
@@ -258,7 +270,7 @@ def test_speed_limit_steps_match_forward_backward_pass(transcription):
     assert_consistent(plan, scenario, route)
     difference = (plan.total_time_s - expected) / expected
     print(f"\n{transcription}: plan {plan.total_time_s:.4f} s, forward-backward {expected:.4f} s, {difference:+.4%}")
-    assert abs(difference) <= 5e-3
+    assert abs(difference) <= SPEED_LIMIT_TOLERANCE[transcription]
     # the car does brake for the 50 km/h and 60 km/h zones
     assert np.max(plan.brake_force_n + plan.regen_force_n) > 0.5 * scenario.car.max_brake_force_n
 
@@ -353,15 +365,21 @@ def test_builtin_hilly_road_plan_holds_on_the_route_grade():
 # 5. Mesh convergence
 # --------------------------------------------------------------------------------------
 MESH_STEPS = (1000.0, 500.0, 250.0, 125.0)
+#: Band of the observed order of the arrival time's convergence, per transcription.
+#: Trapezoidal: second order, measured 1.96 and 2.22.  Hermite-Simpson converges faster
+#: at first than later (measured 0.73 and 1.84 on differences of 3.2e-3, 1.9e-3 and
+#: 5.4e-4 s, some 1e-6 of the race: at that level the power limit's corners and IPOPT's
+#: tolerance, not the rule's fourth order, set the error), so its band is wide and its
+#: accuracy is asserted as well: at 1 km steps within 1e-5 of its 125 m time (measured
+#: 7.8e-6), where the trapezoidal rule is 4.1e-4 away.
+ORDER_BAND = {"trapezoidal": (1.7, 2.6), "hermite-simpson": (0.5, 2.5)}
+COARSEST_AGREEMENT = {"trapezoidal": 1e-3, "hermite-simpson": 1e-5}
+#: Forward-check tolerance of wheel work on these fixed, unrefined meshes: measured at
+#: 1 km steps 1.37e-3 (trapezoidal) and 1.56e-3 (Hermite-Simpson), shrinking with the step.
+MESH_WORK_TOLERANCE = 3e-3
 
 
-@pytest.mark.parametrize(
-    "transcription",
-    [
-        "trapezoidal",
-        "hermite-simpson",
-    ],
-)
+@pytest.mark.parametrize("transcription", ["trapezoidal", "hermite-simpson"])
 def test_mesh_convergence(transcription):
     route = sine_hills(20_000.0, 25.0, [(40.0, 20_000.0, 0.0)])
     scenario = make_scenario(
@@ -371,18 +389,23 @@ def test_mesh_convergence(transcription):
         race={"initial_speed_kph": 70.0, "final_speed_kph": 70.0, "max_speed_kph": 130.0},
         solver={"transcription": transcription},
     )
-    times, nodes = [], []
+    times, nodes, work = [], [], []
     for step in MESH_STEPS:
         # a fixed mesh per step: adaptive refinement would hide the order
         plan = solve(scenario, route, SolveOptions(quiet=True, step_m=step, global_guess=False, refine=False))
-        assert_consistent(plan, scenario, route)
+        checked = assert_consistent(plan, scenario, route, work_tolerance=MESH_WORK_TOLERANCE)
         times.append(plan.total_time_s)
         nodes.append(plan.distance_m.size)
+        work.append(checked["work_error"])
     differences = np.abs(np.diff(times))
     orders = np.log2(differences[:-1] / differences[1:])
     print(f"\n{transcription}: steps {MESH_STEPS} m, nodes {nodes}, times {np.round(times, 6).tolist()} s, "
-          f"differences {differences.tolist()} s, observed orders {orders.tolist()}")
-    assert np.all(differences[1:] < differences[:-1]), "the time differences shrink with the step"
+          f"differences {differences.tolist()} s, observed orders {orders.tolist()}, forward-check work errors {work}")
+    low, high = ORDER_BAND[transcription]
+    assert np.all((orders >= low) & (orders <= high)), f"observed orders {orders} outside [{low}, {high}]"
+    assert abs(times[0] - times[-1]) / times[-1] <= COARSEST_AGREEMENT[transcription]
+    # the plans' own local errors shrink with the step too
+    assert work[-1] < work[0]
 
 
 # --------------------------------------------------------------------------------------
@@ -422,8 +445,10 @@ def test_nlp_matches_the_dynamic_programming_optimum():
         {"initial_speed_kph": 0.0, "final_speed_kph": "free", "max_speed_kph": 100.0},
         battery={"capacity_wh": 250.0, "initial_soc": 0.9, "min_soc": 0.0, "final_soc": 0.3},
     )
-    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=100.0))
+    # from a cruise, not from the dynamic-programming guess it is compared with
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=100.0, global_guess=False))
     assert_consistent(plan, scenario, route)
+    assert not any("dynamic programming" in attempt for attempt in plan.summary()["attempts"])
 
     car, battery = scenario.car, scenario.battery
     budget = (battery.initial_soc - battery.final_soc) * battery.capacity_j
