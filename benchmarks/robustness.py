@@ -4,6 +4,13 @@
 Run by hand from the repository root::
 
     python benchmarks/robustness.py [--cases 500] [--seed 1] [--workers 2] [--only INDEX] [--log FILE]
+        [--kind any|one-stretch|multi-day]
+
+The corpus holds races of one stretch and races in days (:func:`corpus_case`: about
+45 %, 225 of the first 500 cases of seed 1, drive in days, with random driving windows,
+0 to 9 control stops, charging while parked on or off, both transcriptions and in a third
+of them ``battery.max_soc < 1``).  A one-stretch case N is the same race it was before
+races in days were added (their days are drawn from a stream of their own).
 
 Each case is drawn from its own generator ``numpy.random.default_rng([seed, index])``,
 so any one case can be run again alone with ``--only INDEX`` (``--verbose`` then shows
@@ -114,6 +121,12 @@ class RandomCase:
             smoothing_m=self.smoothing_m,
         )
 
+    @property
+    def multiday(self) -> bool:
+        """True for a race in days: a driving window or control stops."""
+        race = self.sections["race"]
+        return bool(race.get("driving_window") or race.get("control_stops"))
+
     def describe(self) -> str:
         """One line: length, climb, sun, battery and its size against the rough need."""
         battery, race = self.sections["battery"], self.sections["race"]
@@ -126,7 +139,21 @@ class RandomCase:
             f"start {_speed_text(race['initial_speed_kph'])}, finish {_speed_text(race['final_speed_kph'])}, "
             f"regen {self.sections['car']['regen_efficiency']:.2f}, "
             f"{self.sections['solver']['transcription']}, step {self.step_m:.0f} m"
+            + (f", {_days_text(self.sections)}" if self.multiday else "")
         )
+
+
+def _days_text(sections: dict) -> str:
+    """The multi-day part of a case's description."""
+    race, battery = sections["race"], sections["battery"]
+    window = race.get("driving_window")
+    stops = race.get("control_stops", [])
+    places = ", ".join(f"{stop['distance_km']:.1f} km {stop['minutes']:.0f} min" for stop in stops) or "-"
+    return (
+        f"multi-day from {race['start']}, window {'-'.join(window) if window else 'none'}, "
+        f"{len(stops)} stops ({places}), "
+        f"charging {'on' if race['charge_while_stopped'] else 'off'}, max_soc {battery.get('max_soc', 1.0):.2f}"
+    )
 
 
 def _speed_text(speed) -> str:
@@ -286,6 +313,95 @@ def random_case(
     return RandomCase(label, _plain(sections), distance, elevation, limits, smoothing, step, factor)
 
 
+#: Share of the corpus that are races in days [-] (at least 200 of 500 cases).
+MULTIDAY_SHARE = 0.45
+#: UTC offsets a multi-day race's clock may have.
+UTC_OFFSETS = ("+09:30", "+10:00", "+00:00", "-05:00", "+05:45")
+#: Range of the daily driving window's opening [h local] and length [h].
+WINDOW_OPENING_H = (6.0, 11.0)
+WINDOW_LENGTH_H = (0.5, 9.0)
+#: Most control stops of a random race [-], and their range of minutes [min].
+MAX_STOPS = 9
+STOP_MINUTES = (5.0, 60.0)
+
+
+def multiday_rng(seed: int, index: int) -> np.random.Generator:
+    """The generator that decides whether case ``index`` is a race in days, and its days.
+
+    A stream of its own (``[seed, index, 1]``), so that every case draws its road, car,
+    sun and battery exactly as before races in days were added: a one-stretch case N is
+    the same race as it was, and a multi-day case N drives the same road in days.
+    """
+    return np.random.default_rng([seed, index, 1])
+
+
+def _clock(hours: float) -> str:
+    """HH:MM of a time of day in hours."""
+    minutes = int(round(hours * 60.0))
+    return f"{minutes // 60:02d}:{minutes % 60:02d}"
+
+
+def make_multiday(case: RandomCase, rng: np.random.Generator) -> RandomCase:
+    """The same road, car and sun, raced in days: a random driving window or none, 0 to
+    :data:`MAX_STOPS` control stops (sorted, at least two steps from each other and from
+    the ends, each shorter than the window), charging while parked on or off, and in a
+    third of the cases a charge limit ``max_soc < 1``.
+
+    The sun stays the case's constant sun (no coordinates are needed), which parked gives
+    its power day and night.  ``race.start`` carries a UTC offset and falls up to an hour
+    either side of the window's opening.
+    """
+    sections = {name: dict(table) for name, table in case.sections.items()}
+    race, battery = sections["race"], sections["battery"]
+    length_km = float(case.distance_m[-1]) / 1000.0
+    windowed = rng.random() < 0.85
+    opening = rng.uniform(*WINDOW_OPENING_H)
+    window_h = rng.uniform(*WINDOW_LENGTH_H)
+    closing = min(opening + window_h, 23.5)
+    offset = str(rng.choice(UTC_OFFSETS))
+    start = min(max(opening + rng.uniform(-1.0, 1.0), 0.0), closing - 0.25)
+    race["start"] = f"2023-10-22T{_clock(start)}:00{offset}"
+    if windowed:
+        race["driving_window"] = [_clock(opening), _clock(closing)]
+    count = int(rng.integers(0, MAX_STOPS + 1)) if windowed else int(rng.integers(1, MAX_STOPS + 1))
+    margin_km = 2.0 * case.step_m / 1000.0
+    room = length_km - 2.0 * margin_km
+    count = min(count, max(int(room / margin_km) - 1, 0 if windowed else 1))
+    if count:
+        # sorted, spaced at least `margin_km` apart and from both ends
+        gaps = rng.dirichlet(np.ones(count + 1)) * (room - (count - 1) * margin_km)
+        places = margin_km + np.cumsum(gaps[:-1]) + margin_km * np.arange(count)
+        longest = min(STOP_MINUTES[1], 0.8 * 60.0 * (closing - opening)) if windowed else STOP_MINUTES[1]
+        race["control_stops"] = [
+            {"distance_km": round(float(place), 3), "minutes": round(float(rng.uniform(STOP_MINUTES[0], longest)), 1),
+             "name": f"Stop {k + 1}"}
+            for k, place in enumerate(places)
+        ]
+    race["charge_while_stopped"] = bool(rng.random() < 0.7)
+    if rng.random() < 1.0 / 3.0:
+        top = float(rng.uniform(0.7, 0.99))
+        battery["max_soc"] = top
+        battery["initial_soc"] = min(battery["initial_soc"], top)
+        battery["min_soc"] = min(battery["min_soc"], battery["initial_soc"])
+        battery["final_soc"] = min(max(battery["final_soc"], battery["min_soc"]), top)
+    label = case.label + " (days)"
+    return RandomCase(label, _plain(sections), case.distance_m, case.elevation_m, case.speed_limit_kph,
+                      case.smoothing_m, case.step_m, case.energy_factor)
+
+
+def corpus_case(seed: int, index: int, min_km: float, max_km: float, label: str = "",
+                intervals: int = TARGET_INTERVALS, kind: str = "any") -> RandomCase:
+    """Case ``index`` of the corpus: :func:`random_case`, raced in days
+    (:func:`make_multiday`) where its :func:`multiday_rng` says so (``kind="any"``, a
+    share :data:`MULTIDAY_SHARE`), or always (``"multi-day"``) or never (``"one-stretch"``)."""
+    case = random_case(case_rng(seed, index), min_km, max_km, label=label, intervals=intervals)
+    days = multiday_rng(seed, index)
+    chosen = days.random() < MULTIDAY_SHARE
+    if kind == "multi-day" or (kind == "any" and chosen):
+        return make_multiday(case, days)
+    return case
+
+
 def _plain(value):
     """Python floats and strings instead of numpy scalars (scenario validation wants them)."""
     if isinstance(value, dict):
@@ -294,6 +410,10 @@ def _plain(value):
         return float(value)
     if isinstance(value, np.str_):
         return str(value)
+    if isinstance(value, list):
+        return [_plain(item) for item in value]
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
     return value
 
 
@@ -314,6 +434,7 @@ class Outcome:
     shortfall_wh : energy missing, of an InfeasibleError [Wh]
     description : the case in one line
     classes : for a solver failure, the failure classes it shows (:func:`failure_classes`)
+    multiday : the case is a race in days
     """
 
     index: int
@@ -324,6 +445,7 @@ class Outcome:
     shortfall_wh: float | None = None
     description: str = ""
     classes: tuple[str, ...] = ()
+    multiday: bool = False
 
 
 #: Failure classes seen by the benchmark, with what identifies them.
@@ -427,7 +549,8 @@ def failure_classes(case: RandomCase, message: str) -> tuple[str, ...]:
 
 
 def run_case(
-    seed: int, index: int, min_km: float, max_km: float, quiet: bool = True, classify: bool = True
+    seed: int, index: int, min_km: float, max_km: float, quiet: bool = True, classify: bool = True,
+    kind: str = "any",
 ) -> Outcome:
     """Draw case ``index`` of ``seed``, solve it and say how it ended (never raises).
 
@@ -438,28 +561,30 @@ def run_case(
 
     clock = time.perf_counter()
     description = f"seed {seed} case {index}"
+    days = False
     try:
-        case = random_case(case_rng(seed, index), min_km, max_km, label=description)
-        description = case.describe()
+        case = corpus_case(seed, index, min_km, max_km, label=description, kind=kind)
+        description, days = case.describe(), case.multiday
         plan = solve(case.scenario(), case.route(), SolveOptions(quiet=quiet))
         report = plan.summary()["resimulation"]
         deviation = max(report["resimulation_time_error"], report["resimulation_energy_error"])
-        return Outcome(index, "solved", "", time.perf_counter() - clock, deviation, None, description)
+        return Outcome(index, "solved", "", time.perf_counter() - clock, deviation, None, description, multiday=days)
     except InfeasibleError as error:
         return Outcome(index, "infeasible", str(error), time.perf_counter() - clock,
-                       shortfall_wh=error.shortfall_wh, description=description)
+                       shortfall_wh=error.shortfall_wh, description=description, multiday=days)
     except SolverFailure as error:
         seconds = time.perf_counter() - clock
         try:
-            classes = failure_classes(case, str(error)) if classify else ()
+            classes = failure_classes(case, str(error)) if classify and not case.multiday else ()
         except Exception as trouble:  # noqa: BLE001 - the diagnosis must not lose the outcome
             classes = (f"classification failed: {type(trouble).__name__}: {trouble}",)
-        return Outcome(index, "failed", str(error), seconds, description=description, classes=classes)
+        return Outcome(index, "failed", str(error), seconds, description=description, classes=classes, multiday=days)
     except InputError as error:
-        return Outcome(index, "input error", str(error), time.perf_counter() - clock, description=description)
+        return Outcome(index, "input error", str(error), time.perf_counter() - clock, description=description,
+                       multiday=days)
     except Exception:  # noqa: BLE001 - counting every other failure is the point
         return Outcome(index, "traceback", traceback.format_exc(), time.perf_counter() - clock,
-                       description=description)
+                       description=description, multiday=days)
 
 
 def _run_packed(arguments) -> Outcome:
@@ -485,7 +610,11 @@ def report(outcomes: list[Outcome], seed: int, wall_s: float) -> bool:
     outside = [o for o in solved if not o.deviation <= DEVIATION_TARGET]
     worst = max(solved, key=lambda o: o.deviation, default=None)
     times = [o.seconds for o in outcomes]
-    print(f"\n{total} cases, seed {seed}")
+    days = [o for o in outcomes if o.multiday]
+    print(f"\n{total} cases, seed {seed} ({total - len(days)} one stretch, {len(days)} in days)")
+    for label, group in (("one stretch", [o for o in outcomes if not o.multiday]), ("in days", days)):
+        counts = {kind: sum(o.kind == kind for o in group) for kind in ("solved", "infeasible", "failed", "input error", "traceback")}
+        print(f"  {label:12s} " + ", ".join(f"{kind} {count}" for kind, count in counts.items()))
     print(f"  solved                {len(solved):5d}  ({len(outside)} outside the "
           f"{DEVIATION_TARGET:.1%} re-simulation target)")
     if worst is not None:
@@ -548,6 +677,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--min-km", type=float, default=5.0)
     parser.add_argument("--max-km", type=float, default=100.0)
     parser.add_argument("--only", type=int, default=None, help="run this one case, in this process")
+    parser.add_argument("--kind", choices=("any", "one-stretch", "multi-day"), default="any",
+                        help="the corpus as drawn (any), or each case forced to one stretch or to days")
     parser.add_argument("--verbose", action="store_true", help="with --only: IPOPT's output")
     parser.add_argument("--no-classify", action="store_true", help="do not sort solver failures into classes")
     parser.add_argument("--log", type=Path, default=None,
@@ -556,7 +687,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.only is not None:
         outcome = run_case(args.seed, args.only, args.min_km, args.max_km, quiet=not args.verbose,
-                           classify=not args.no_classify)
+                           classify=not args.no_classify, kind=args.kind)
         print(outcome.description)
         print(f"{outcome.kind} in {outcome.seconds:.2f} s"
               + (f", re-simulation deviation {outcome.deviation:.3e}" if outcome.kind == "solved" else ""))
@@ -566,7 +697,8 @@ def main(argv: list[str] | None = None) -> int:
             print("classes: " + ", ".join(outcome.classes))
         return 0 if outcome.kind in ("solved", "infeasible") else 1
 
-    jobs = [(args.seed, index, args.min_km, args.max_km, True, not args.no_classify) for index in range(args.cases)]
+    jobs = [(args.seed, index, args.min_km, args.max_km, True, not args.no_classify, args.kind)
+            for index in range(args.cases)]
     clock = time.perf_counter()
     outcomes = []
     # spawn: every worker starts a fresh interpreter, sharing no CasADi state with this one
