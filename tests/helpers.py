@@ -1,12 +1,25 @@
 """Shared helpers of the solver and command-line tests.
 
-The central piece is an independent re-integration of a speed profile in numpy
-(:func:`reintegrate`), written for the tests and sharing nothing with the planner but the
-chapter-2 equations of :mod:`planner.physics`: between two nodes ``v^2`` is linear in
-distance (constant acceleration), the time over an interval is ``2 ds / (v_a + v_b)``, the
-wheel force is ``M_e a + D + R + W sin(alpha)`` (eq. 2.18) on the route's own grade, the
-battery power follows INTERFACE.md's bookkeeping and is integrated by the trapezoidal rule
-in time.  :func:`assert_consistent` compares a plan with it.
+The central piece is the independent check of a plan, :func:`assert_consistent`, built on
+:func:`drive_forward`: the plan's own wheel forces are driven forward in time through
+eq. 2.18 (``M_e dV/dt = F - D - R - W sin(alpha)``) with scipy's ``solve_ivp`` on the
+route's own elevation, each interval from its planned speed, with the battery integrated
+alongside by INTERFACE.md's bookkeeping.  It shares nothing with the planner but the
+chapter-2 forces of :mod:`planner.physics`; in particular not the transcription's
+quadrature, not its time-per-interval formula and not the planner's re-simulation.
+
+What it measures (on the suite's plans, see tests/test_solve.py for each): plans of
+refined meshes are within 1e-4 to 8e-4 of their arrival time, battery and wheel work;
+fixed 1 km meshes within 1.6e-3, shrinking at second order with the step.  What it
+catches (transcription broken on purpose, hilly road at 250 m steps): drag counted twice
+(time 2.0e-2, energy 0.36, work 0.14), gravity's sign flipped (work 0.56), ``ds / v_b``
+for the interval's time (time 3.3e-3), the loads of the interval's first node only
+(work 3.8e-3, energy 1.7e-3); the old re-integration (:func:`reintegrate`, which joins the
+node speeds linearly in v^2 as the trapezoidal rule does) saw 1e-11 in time on the plan
+with the doubled drag.
+
+:func:`reintegrate` stays for what it is good at: the forces a given speed profile needs
+(a constant speed's admissibility, the dynamic-programming profile's energy).
 """
 
 from __future__ import annotations
@@ -41,11 +54,28 @@ J_PER_WH = 3600.0
 # --------------------------------------------------------------------------------------
 # Building scenarios for tests
 # --------------------------------------------------------------------------------------
+#: The keys a scenario must state (INTERFACE.md: a missing one is an input error), with
+#: the values the tests' races use where a test does not give its own: the chapter's car
+#: (Example 2.6 and the INTERFACE.md example), a 5 kWh battery and 800 W of constant sun.
+REQUIRED_CAR = {
+    "mass_kg": 338.0,
+    "drag_area_m2": 0.11,
+    "mu1": 0.004,
+    "drive_efficiency": 0.90,
+    "max_drive_power_w": 5000.0,
+}
+REQUIRED_BATTERY = {"capacity_wh": 5000.0}
+REQUIRED_CONSTANT_SUN = {"model": "constant", "power_w": 800.0}
+
+
 def make_scenario(**sections):
     """A validated scenario from keyword sections, e.g. ``car={"mass_kg": 300}``.
 
     The route section defaults to the built-in flat track, since the tests pass their own
-    :class:`planner.route.Route` to :func:`planner.solver.solve`.
+    :class:`planner.route.Route` to :func:`planner.solver.solve`.  The required keys a
+    test leaves out are stated from :data:`REQUIRED_CAR`, :data:`REQUIRED_BATTERY` and
+    :data:`REQUIRED_CONSTANT_SUN` (a drag coefficient and frontal area stand for the drag
+    area; another sun model brings its own keys).
 
     Parameters
     ----------
@@ -58,6 +88,18 @@ def make_scenario(**sections):
     data = {"route": {"builtin": "flat_track"}}
     for name, table in sections.items():
         data[name] = dict(table)
+    car = data.setdefault("car", {})
+    for key, value in REQUIRED_CAR.items():
+        if key == "drag_area_m2" and "drag_coefficient" in car:
+            continue
+        if key == "drive_efficiency" and "motor" in data:
+            continue
+        car.setdefault(key, value)
+    for key, value in REQUIRED_BATTERY.items():
+        data.setdefault("battery", {}).setdefault(key, value)
+    solar = data.setdefault("solar", {})
+    if solar.setdefault("model", "constant") == "constant":
+        solar.setdefault("power_w", REQUIRED_CONSTANT_SUN["power_w"])
     return scenario_from_dict(data)
 
 
@@ -671,22 +713,35 @@ def read_profile(path) -> dict[str, np.ndarray]:
     return {name: np.array([float(row[i]) for row in body]) for i, name in enumerate(header)}
 
 
-def plan_from_profile(columns: dict[str, np.ndarray]):
+def plan_from_profile(columns: dict[str, np.ndarray], interval_controls: bool | None = None):
     """A plan-like object from ``profile.csv`` columns, for :func:`assert_consistent`.
 
-    The signed ``drive_force_n`` of INTERFACE.md gives the drive (positive part) and the
-    braking (negative part); the motor's share of braking is read from ``regen_force_n``
-    when the file has it, else all braking counts as friction braking.
+    The motor's and the brakes' forces are read from ``motor_drive_force_n``,
+    ``regen_force_n`` and ``brake_force_n`` where the file has them (each node carrying the
+    force of the interval it starts, for interval controls); otherwise the signed
+    ``drive_force_n`` of INTERFACE.md gives the drive (positive part) and the braking
+    (negative part, all of it friction).  ``interval_controls`` (trapezoidal) is told, or
+    seen where the signed node force (the mean of a node's two intervals) differs from the
+    interval forces.
     """
     signed = columns["drive_force_n"]
-    braking = np.maximum(-signed, 0.0)
-    regen = np.minimum(columns.get("regen_force_n", np.zeros_like(signed)), braking)
+    if "motor_drive_force_n" in columns:
+        drive = columns["motor_drive_force_n"]
+        regen = columns.get("regen_force_n", np.zeros_like(signed))
+        brake = columns.get("brake_force_n", np.zeros_like(signed))
+        if interval_controls is None:
+            interval_controls = not np.allclose(drive - regen - brake, signed, rtol=0.0, atol=1e-3)
+    else:
+        braking = np.maximum(-signed, 0.0)
+        drive, regen, brake = np.maximum(signed, 0.0), np.zeros_like(signed), braking
+        interval_controls = bool(interval_controls)
     return SimpleNamespace(
         distance_m=columns["distance_m"],
         speed_mps=columns["speed_mps"],
         time_s=columns["time_s"],
         energy_j=columns["battery_energy_wh"] * J_PER_WH,
-        drive_force_n=np.maximum(signed, 0.0),
+        drive_force_n=drive,
         regen_force_n=regen,
-        brake_force_n=braking - regen,
+        brake_force_n=brake,
+        node_wheel_force_n=signed if interval_controls else None,
     )
