@@ -305,8 +305,8 @@ WORK_TOLERANCE = 1e-3
 class ForwardRun:
     """The plan's wheel forces driven forward in time, one plan segment at a time.
 
-    A segment runs from one plan point to the next: a trapezoidal interval, or half a
-    Hermite-Simpson interval (node to midpoint, midpoint to node).
+    A segment is one interval of the plan's mesh (for Hermite-Simpson, from a node over
+    its midpoint to the next node).
 
     Attributes
     ----------
@@ -369,7 +369,9 @@ def plan_has_interval_controls(plan) -> bool:
 def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
     """Integrate eq. 2.18 in time from the plan's forces, each segment from the plan's speed.
 
-    ``M_e dV/dt = F(s) - D(V) - R(V, alpha) - W sin(alpha(s))`` and ``ds/dt = V``, with
+    ``M_e dV/dt = F - D(V) - R(V, alpha) - W sin(alpha(s))`` and ``ds/dt = V``, with the
+    interval's force ``F`` held (trapezoidal: the interval's controls; Hermite-Simpson: the
+    Simpson mean of its node and midpoint controls), with
     ``sin(alpha) = dz/ds`` of the route's own elevation (``route.elevation_at``, linear
     between the route's points, so its slope is exact and piecewise constant), the forces
     from :func:`planner.physics.road_load` (still air), and the battery's traction power
@@ -412,17 +414,16 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
     forces = [np.asarray(getattr(plan, name), dtype=float) for name in ("drive_force_n", "regen_force_n", "brake_force_n")]
     if plan_has_interval_controls(plan):
         # each node carries the force of the interval it starts: constant over it
-        thirds = [(f[:-1], f[:-1], f[:-1]) for f in forces]
+        drive, regen, brake = (f[:-1] for f in forces)
     else:
         # nodes and interval midpoints interleaved: each interval holds the Simpson mean
         # of its node, midpoint and next node forces, the work the collocation counts.
         # (Read as a quadratic in distance, the node and midpoint forces may ring,
         # alternating about that mean where the collocation conditions cannot see it:
         # +-7 N about 37 N at a 60 km/h cruise, which driven as given costs 6e-4 in time.)
-        means = [(f[:-1:2] + 4.0 * f[1::2] + f[2::2]) / 6.0 for f in forces]
-        thirds = [(m, m, m) for m in means]
+        drive, regen, brake = ((f[:-1:2] + 4.0 * f[1::2] + f[2::2]) / 6.0 for f in forces)
         s, v, clock = s[::2], v[::2], clock[::2]
-    (drive_a, drive_m, drive_b), (regen_a, regen_m, regen_b), (brake_a, brake_m, brake_b) = thirds
+    net_wheel = drive - regen - brake
     regen_efficiency = car.regen_efficiency
     start, length = s[:-1], np.diff(s)
     n = length.size
@@ -454,16 +455,6 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
         )
         return drag, rolling
 
-    def wheel_forces(x):
-        u = np.clip(x / length, 0.0, 1.0)
-        # Lagrange weights of the quadratic through u = 0, 1/2, 1 (all three equal for
-        # interval-constant forces); a force never changes sign between its nodes
-        weights = (2.0 * (u - 0.5) * (u - 1.0), -4.0 * u * (u - 1.0), 2.0 * u * (u - 0.5))
-        return tuple(
-            np.maximum(weights[0] * a + weights[1] * m + weights[2] * b, 0.0)
-            for a, m, b in ((drive_a, drive_m, drive_b), (regen_a, regen_m, regen_b), (brake_a, brake_m, brake_b))
-        )
-
     def speed_of(x, mechanical):
         kinetic = mechanical - weight * elevation_rise(x)
         return np.sqrt(np.maximum(2.0 * kinetic / mass_e, 0.0))
@@ -471,33 +462,29 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
     def rates(_, y):
         x, mechanical = y[:n], y[n : 2 * n]
         speed = speed_of(x, mechanical)
-        drive, regen, brake = wheel_forces(x)
         drag, rolling = loads(start + x, speed)
         traction = physics.battery_power(
             drive, regen, speed, drive_efficiency=car.drive_efficiency,
             regen_efficiency=regen_efficiency, aux_power=0.0, solar_power=0.0,
         )
-        return np.concatenate([speed, (drive - regen - brake - drag - rolling) * speed, -traction])
+        return np.concatenate([speed, (net_wheel - drag - rolling) * speed, -traction])
 
-    def net_force(x, speed):
-        """F - D - R - W sin(alpha) [N] at (x, speed), the slope of the route's elevation there."""
-        drive, regen, brake = wheel_forces(x)
-        drag, rolling = loads(start + x, speed)
-        rise = (elevation_rise(x + 1e-3) - elevation_rise(np.maximum(x - 1e-3, 0.0))) / (x + 1e-3 - np.maximum(x - 1e-3, 0.0))
-        return drive - regen - brake - drag - rolling - weight * rise
+    def net_force_at_rest(x):
+        """F - D - R - W sin(alpha) [N] at rest at x, on the slope of the route's elevation there."""
+        drag, rolling = loads(start + x, np.zeros(n))
+        ahead, behind = x + 1e-3, np.maximum(x - 1e-3, 0.0)
+        rise = (elevation_rise(ahead) - elevation_rise(behind)) / (ahead - behind)
+        return net_wheel - drag - rolling - weight * rise
 
     # A segment that starts at rest (a standing start, a start after a stop) has V = 0
     # and no kinetic energy, where the energy form stands still: it starts at a small
     # time delta with the motion of the net force at rest, x = a delta^2 / 2, V = a delta
     # (its error is of order delta^3), and delta is added to its time.
-    delta = np.zeros(n)
-    x0 = np.zeros(n)
     at_rest = v[:-1] <= 0.0
-    if np.any(at_rest):
-        a0 = np.maximum(net_force(np.zeros(n), np.zeros(n)) / mass_e, 0.0)
-        delta = np.where(at_rest & (a0 > 0.0), 1e-4, 0.0)
-        x0 = 0.5 * a0 * delta**2
-    v0 = np.where(at_rest, np.where(delta > 0.0, a0 * delta if np.any(at_rest) else 0.0, 0.0), v[:-1])
+    pull = np.where(at_rest, np.maximum(net_force_at_rest(np.zeros(n)) / mass_e, 0.0), 0.0)
+    delta = np.where(pull > 0.0, 1e-4, 0.0)
+    x0 = 0.5 * pull * delta**2
+    v0 = np.where(at_rest, pull * delta, v[:-1])
     y0_mechanical = 0.5 * mass_e * v0**2 + weight * elevation_rise(x0)
     horizon = 2.0 * float(np.max(plan_dt)) + 1.0
     y0 = np.concatenate([x0, y0_mechanical, np.zeros(n)])
@@ -509,18 +496,28 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
     on_grid = run.sol(grid)
     beyond = on_grid[:n] >= length[:, None]
     arrived = beyond.any(axis=1)
-    rows = np.arange(n)
+
+    def own_state(times):
+        """Each segment's own (x, mechanical energy, traction energy) at its own time, in
+        blocks (the dense output gives every segment's state at every time asked)."""
+        out = np.empty((3, n))
+        for block in range(0, n, 256):
+            cols = np.arange(block, min(block + 256, n))
+            state = run.sol(times[cols])
+            for i in range(3):
+                out[i, cols] = state[i * n + cols, np.arange(cols.size)]
+        return out
 
     # arrival: the first grid time past the end, then Newton's method on x(t) = length
     first = np.argmax(beyond, axis=1)
     tau = np.where(arrived, grid[np.maximum(first, 1)], horizon)
-    for _ in range(8):
-        state = run.sol(tau)
-        x, mechanical = state[:n][rows, rows], state[n : 2 * n][rows, rows]
+    for _ in range(6):
+        x, mechanical, _ = own_state(tau)
         step = np.where(arrived, (x - length) / np.maximum(speed_of(x, mechanical), 1e-9), 0.0)
         tau = np.clip(tau - step, 0.0, horizon)
-    state = run.sol(tau)
-    x, mechanical, traction_energy = (state[i * n : (i + 1) * n][rows, rows] for i in range(3))
+        if np.max(np.abs(step)) <= 1e-12 * horizon:
+            break
+    x, mechanical, traction_energy = own_state(tau)
     end_speed_sq = np.where(arrived, speed_of(length, mechanical) ** 2, 0.0)
     for k in np.flatnonzero(~arrived):
         # stopped short (or too slow): when it stopped, and the v^2 it would have needed
@@ -534,7 +531,7 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
         tau[k] = high
         stop = run.sol(high)
         x[k], traction_energy[k] = stop[k], stop[2 * n + k]
-        net = net_force(np.full(n, x[k]), np.zeros(n))[k]
+        net = net_force_at_rest(np.full(n, x[k]))[k]
         end_speed_sq[k] = 2.0 * min(float(net), -1e-9) / mass_e * (length[k] - x[k])
     tau = tau + delta
     deficit = 0.5 * mass_e * (v[1:] ** 2 - end_speed_sq)
@@ -542,11 +539,8 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
     # what the deficit would draw from the battery: more (less) drive where the segment
     # drives, less (more) regeneration where it regenerates, nothing where the friction
     # brake takes it or an excess is braked away
-    drive_mean = (drive_a + 4.0 * drive_m + drive_b) / 6.0
-    regen_mean = (regen_a + 4.0 * regen_m + regen_b) / 6.0
-    brake_mean = (brake_a + 4.0 * brake_m + brake_b) / 6.0
-    drives = (drive_mean > 0.0) | ((deficit > 0.0) & (regen_mean <= 0.0) & (brake_mean <= 0.0))
-    correction = np.where(drives, deficit / car.drive_efficiency, np.where(regen_mean > 0.0, deficit * regen_efficiency, 0.0))
+    drives = (drive > 0.0) | ((deficit > 0.0) & (regen <= 0.0) & (brake <= 0.0))
+    correction = np.where(drives, deficit / car.drive_efficiency, np.where(regen > 0.0, deficit * regen_efficiency, 0.0))
     bus = (car.aux_power_w - solar) * tau
     change = traction_energy - correction - bus
     energy = np.empty(n + 1)
@@ -557,7 +551,7 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
 
     drag, rolling = loads(start + 0.5 * length, 0.5 * (v[:-1] + v[1:]))
     along = weight * np.diff(route.elevation_at(s)) / length
-    force_sum = drive_mean + regen_mean + brake_mean
+    force_sum = drive + regen + brake
     wheel_work = float(np.sum((force_sum + np.abs(drag) + rolling + np.abs(along)) * length))
     throughput = float(np.sum(np.abs(change)))
     return ForwardRun(start, length, plan_dt, tau, end_speed_sq, deficit, energy, throughput, wheel_work)
