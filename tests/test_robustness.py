@@ -161,7 +161,9 @@ def test_random_race_ends_in_a_consistent_plan_or_a_clear_sentence(index):
     except SolverFailure as error:
         print(f"solver failure: {error}")
         assert_one_sentence(str(error))
-        assert index in ALLOWED_FAILURES, f"case {index}: a solver failure outside the named list: {error}"
+        if index not in ALLOWED_FAILURES:
+            # (pytest.fail, not assert: no expected-failure mark may absorb it)
+            pytest.fail(f"case {index}: a solver failure outside the named list: {error}")
         return
     assert index not in ALLOWED_FAILURES, f"case {index} now gives a plan: remove it from ALLOWED_FAILURES"
     checked = assert_consistent(plan, scenario, route)
@@ -192,7 +194,8 @@ def test_random_race_in_days_ends_in_a_consistent_plan_or_a_clear_sentence(index
     except SolverFailure as error:
         print(f"solver failure: {error}")
         assert_one_sentence(str(error))
-        assert index in ALLOWED_MULTIDAY_FAILURES, f"case {index}: a solver failure outside the named list: {error}"
+        if index not in ALLOWED_MULTIDAY_FAILURES:
+            pytest.fail(f"case {index}: a solver failure outside the named list: {error}")
         return
     assert index not in ALLOWED_MULTIDAY_FAILURES, f"case {index} now gives a plan: remove it from the list"
     # each driving phase, driven forward from its planned speeds with its own forces
