@@ -366,7 +366,7 @@ def plan_has_interval_controls(plan) -> bool:
     return getattr(plan, "node_wheel_force_n", None) is not None
 
 
-def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
+def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_j: float | None = None) -> ForwardRun:
     """Integrate eq. 2.18 in time from the plan's forces, each segment from the plan's speed.
 
     ``M_e dV/dt = F - D(V) - R(V, alpha) - W sin(alpha(s))`` and ``ds/dt = V``, with the
@@ -396,6 +396,8 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
     scenario : the scenario solved (constant sun, still air)
     route : the :class:`planner.route.Route` solved
     rtol : relative tolerance of the integration [-]
+    initial_energy_j : battery energy at the first node [J]; ``initial_soc`` of the
+        capacity when None (a phase of a race in days starts where the plan says)
 
     Returns
     -------
@@ -544,7 +546,7 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL) -> ForwardRun:
     bus = (car.aux_power_w - solar) * tau
     change = traction_energy - correction - bus
     energy = np.empty(n + 1)
-    energy[0] = battery.initial_soc * battery.capacity_j
+    energy[0] = battery.initial_soc * battery.capacity_j if initial_energy_j is None else initial_energy_j
     ceiling = battery.max_soc * battery.capacity_j
     for k in range(n):
         energy[k + 1] = min(energy[k] + change[k], max(ceiling, energy[k]))

@@ -65,7 +65,7 @@ KNOWN_FORWARD_DEVIATIONS = {
 #: Races in days drawn from the same corpus (the benchmark's generator with kind
 #: "multi-day"): each ends in a plan whose phases pass the forward check, a diagnosis, or
 #: a failure named in ALLOWED_MULTIDAY_FAILURES.
-MULTIDAY_CASES = (0, 1)
+MULTIDAY_CASES = (0, 1, 2, 3, 6)
 ALLOWED_MULTIDAY_FAILURES: dict[int, str] = {
     1: "Hermite-Simpson asked, five stops of 34-55 min in a 3.3 h window on 9.4 km with max_soc 0.75: "
     "the multi-day NLP 'cannot all be met' (the multi-day core is being rebuilt, issue 13)",
@@ -73,6 +73,11 @@ ALLOWED_MULTIDAY_FAILURES: dict[int, str] = {
 KNOWN_MULTIDAY_DEVIATIONS = {
     0: "one 10.2 km phase at max_soc 0.71: forces driven forward arrive 0.13 % late, work 0.12 % off "
     "(the multi-day path has no refinement yet, issue 13)",
+    2: "the 13.9-19.0 km phase: forces driven forward arrive 0.57 % late, battery 0.45 % of its throughput off "
+    "(planner's own check: 3.6e-4)",
+    3: "the first phase, 13.5 km from rest over 338 m of climbing at 870 m steps: 1.3 % late, 1.8 % of the "
+    "wheel work missing (planner's own check: 6.7e-4); an 800 m interval's held force over a hill inside it "
+    "takes 52 s where the plan says 42 s, and the multi-day path does not refine (issue 13)",
 }
 
 
@@ -199,20 +204,23 @@ def test_random_race_in_days_ends_in_a_consistent_plan_or_a_clear_sentence(index
         return
     assert index not in ALLOWED_MULTIDAY_FAILURES, f"case {index} now gives a plan: remove it from the list"
     # each driving phase, driven forward from its planned speeds with its own forces
-    # (the multi-day transcription holds interval forces), arrives on time and reaches
-    # its speeds; the battery across the links is the planner's own check's business here
+    # (the multi-day transcription holds interval forces) from the phase's planned
+    # battery, arrives on time, reaches its speeds and ends with its battery; the charge
+    # taken at the links is the planner's own check's business here
     for phase in phases_of(plan):
         part = SimpleNamespace(
             distance_m=plan.distance_m[phase], speed_mps=plan.speed_mps[phase], time_s=plan.time_s[phase],
             drive_force_n=plan.drive_force_n[phase], regen_force_n=plan.regen_force_n[phase],
             brake_force_n=plan.brake_force_n[phase], node_wheel_force_n=plan.wheel_force_n[phase],
         )
-        run = drive_forward(part, scenario, route)
+        run = drive_forward(part, scenario, route, initial_energy_j=float(plan.energy_j[phase][0]))
         duration = float(part.time_s[-1] - part.time_s[0])
         time_error = abs(run.total_time_s - duration) / duration
+        energy_error = abs(run.final_energy_j - plan.energy_j[phase][-1]) / max(run.throughput_j, 1e-9)
         print(f"phase {part.distance_m[0] / 1000:.1f}-{part.distance_m[-1] / 1000:.1f} km: time {time_error:.2e}, "
-              f"work {run.work_error:.2e}")
+              f"work {run.work_error:.2e}, energy {energy_error:.2e}")
         assert time_error <= CONSISTENCY_TOLERANCE and run.work_error <= WORK_TOLERANCE
+        assert energy_error <= CONSISTENCY_TOLERANCE
     report = plan.summary()["resimulation"]
     assert max(report["resimulation_time_error"], report["resimulation_energy_error"]) <= CONSISTENCY_TOLERANCE
     top = scenario.battery.max_soc * scenario.battery.capacity_j
