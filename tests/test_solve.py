@@ -189,7 +189,11 @@ def test_standing_start_matches_time_domain_integration(transcription):
     )
     expected = standing_start_time_s(scenario, length, cap_kph * KPH)
     plan = solve(scenario, route, SolveOptions(quiet=True, step_m=250.0, global_guess=False))
-    assert_consistent(plan, scenario, route)
+    # forward check: trapezoidal measured 1.4e-6 (time), 1.2e-6 (energy), 7e-7 (work);
+    # Hermite-Simpson 4.6e-4, 2.7e-4, 1.6e-4 (its first interval from rest holds the
+    # Simpson mean of forces that change fast there), so it keeps the default 1e-3
+    tight = {"trapezoidal": 1e-4, "hermite-simpson": 1e-3}[transcription]
+    assert_consistent(plan, scenario, route, time_tolerance=tight, energy_tolerance=tight, work_tolerance=tight)
     difference = (plan.total_time_s - expected) / expected
     print(f"\n{transcription}: plan {plan.total_time_s:.4f} s, ODE {expected:.4f} s, {difference:+.4%}")
     assert abs(difference) <= STANDING_START_TOLERANCE[transcription]
@@ -267,7 +271,8 @@ def test_speed_limit_steps_match_forward_backward_pass(transcription):
     )
     expected = forward_backward_time_s(scenario, route)
     plan = solve(scenario, route, SolveOptions(quiet=True, step_m=250.0, global_guess=False))
-    assert_consistent(plan, scenario, route)
+    # forward check: measured at most 6.9e-5 (time), 4.8e-5 (energy), 4.4e-5 (work)
+    assert_consistent(plan, scenario, route, time_tolerance=3e-4, energy_tolerance=3e-4, work_tolerance=3e-4)
     difference = (plan.total_time_s - expected) / expected
     print(f"\n{transcription}: plan {plan.total_time_s:.4f} s, forward-backward {expected:.4f} s, {difference:+.4%}")
     assert abs(difference) <= SPEED_LIMIT_TOLERANCE[transcription]
@@ -331,7 +336,8 @@ def test_hilly_regen_plan_beats_every_constant_speed(transcription):
         transcription, {"initial_speed_kph": "free", "final_speed_kph": "initial", "max_speed_kph": 100.0}
     )
     plan = solve(scenario, route, SolveOptions(quiet=True, step_m=100.0, global_guess=False))
-    assert_consistent(plan, scenario, route)
+    # forward check: measured at most 5.2e-5 (time), 3.9e-5 (energy), 1.0e-4 (work)
+    assert_consistent(plan, scenario, route, time_tolerance=5e-4, energy_tolerance=5e-4, work_tolerance=5e-4)
 
     cruise = best_constant_speed(scenario, route)
     cruise_time = route.length_m / cruise
@@ -522,7 +528,9 @@ def test_never_drives_and_brakes_at_once_with_plentiful_energy(transcription, re
         solver={"transcription": transcription},
     )
     plan = solve(scenario, route, SolveOptions(quiet=True, step_m=250.0, global_guess=False))
-    assert_consistent(plan, scenario, route)  # includes the drive-and-brake check per node
+    # forward check (measured at most 4.5e-5 in time, 3.5e-5 in energy, 1.7e-5 in work);
+    # it includes the drive-and-brake check per node
+    assert_consistent(plan, scenario, route, time_tolerance=3e-4, energy_tolerance=3e-4, work_tolerance=3e-4)
     braking = plan.regen_force_n + plan.brake_force_n
     descending = plan.grade_rad < 0.0
     assert np.count_nonzero(braking[descending] > 1.0) >= 5, "the descent in the town needs braking"
