@@ -1,7 +1,8 @@
 """Regression tests of the minimum-time solver against references written independently.
 
-Every plan solved here is also driven again by the tests' own numpy re-integration
-(:func:`helpers.assert_consistent`).  The references:
+Every plan solved here is also checked independently: its own wheel forces driven forward
+in time through eq. 2.18 with scipy on the route's elevation (:func:`helpers.assert_consistent`),
+at the tolerance each test's plans measure.  The references:
 
 1. flat road, constant sun, energy-limited, same speed at both ends: one constant speed,
    the root of the energy balance (scipy ``brentq``);
@@ -12,7 +13,8 @@ Every plan solved here is also driven again by the tests' own numpy re-integrati
    the same budget, and regenerating on descents;
 5. mesh convergence of both transcriptions;
 6. a battery far too small: InfeasibleError with the energy missing;
-7. the dynamic-programming global optimum (:mod:`planner.dp`) on the same mesh;
+7. the dynamic-programming global optimum (:mod:`planner.dp`) on the same mesh, the NLP
+   started from a cruise;
 8. never driving and braking at once where energy is plentiful.
 """
 
