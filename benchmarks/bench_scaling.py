@@ -58,6 +58,7 @@ def benchmark_scenario():
     return scenario_from_dict(
         {
             "route": {"builtin": "flat_track"},  # replaced by the synthetic route below
+            "car": {"mass_kg": 338.0, "drag_area_m2": 0.11, "mu1": 0.004, "drive_efficiency": 0.90, "max_drive_power_w": 5000.0},
             "battery": {"capacity_wh": 5000.0, "initial_soc": 1.0, "min_soc": 0.0, "final_soc": 0.0},
             "solar": {"model": "constant", "power_w": 1000.0},
             "race": {"initial_speed_kph": 0.0, "final_speed_kph": "free"},

@@ -182,7 +182,7 @@ def survey_scenario(step_m: float, constant_sun_w: float | None = None):
     return scenario_from_dict(
         {
             "route": {"builtin": "flat_track", "step_m": step_m},  # replaced by the survey
-            "car": {"mass_kg": 300.0, "drag_area_m2": 0.1, "max_drive_power_w": 5000.0},
+            "car": {"mass_kg": 300.0, "drag_area_m2": 0.1, "mu1": 0.004, "drive_efficiency": 0.90, "max_drive_power_w": 5000.0},
             "battery": {"capacity_wh": 5000.0, "initial_soc": 1.0, "min_soc": 0.0, "final_soc": 0.0},
             "solar": sun,
             "race": {"start": "2023-10-22T08:30:00+09:30", "initial_speed_kph": 0.0, "final_speed_kph": "free"},

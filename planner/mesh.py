@@ -84,38 +84,3 @@ def build_mesh(
         nodes = np.delete(nodes, -2)
     return nodes
 
-
-def resolve_terrain(nodes_m, route_distance_m, route_elevation_m, tolerance_m: float, shortest_m: float) -> np.ndarray:
-    """Nodes added until the elevation between them is a straight line within ``tolerance_m``.
-
-    The speed profile follows the hills (the optimum lets the car slow on a climb and
-    gain on the descent), so a first mesh coarser than the hills leaves a plan that the
-    re-simulation refuses and a refinement that starts far from the answer.  Each
-    interval whose route points stray from the chord between its end nodes by more than
-    the tolerance is halved, until none does or it would be shorter than ``shortest_m``.
-
-    Parameters
-    ----------
-    nodes_m : node distances [m]
-    route_distance_m, route_elevation_m : the route's own points [m]
-    tolerance_m : largest elevation off the chord [m]
-    shortest_m : intervals are not halved below this [m]
-
-    Returns
-    -------
-    the node distances with the added nodes [m]
-    """
-    nodes = np.asarray(nodes_m, dtype=float)
-    inside = (route_distance_m > nodes[0]) & (route_distance_m < nodes[-1])
-    points, heights = route_distance_m[inside], route_elevation_m[inside]
-    if points.size == 0:
-        return nodes
-    for _ in range(12):
-        chord = np.interp(points, nodes, np.interp(nodes, route_distance_m, route_elevation_m))
-        worst = np.zeros(nodes.size - 1)
-        np.maximum.at(worst, np.clip(np.searchsorted(nodes, points) - 1, 0, nodes.size - 2), np.abs(heights - chord))
-        split = np.flatnonzero((worst > tolerance_m) & (np.diff(nodes) >= 2.0 * shortest_m))
-        if split.size == 0:
-            break
-        nodes = np.unique(np.concatenate([nodes, 0.5 * (nodes[split] + nodes[split + 1])]))
-    return nodes

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
+from .mesh import build_mesh
 from .text import readable
 
 #: Memory of the process before the problem: Python, numpy, CasADi, pvlib [bytes].
@@ -92,11 +93,8 @@ def estimate_resources(scenario, route) -> ResourceEstimate:
     -------
     ResourceEstimate
     """
-    from .solver import stretch_mesh
-
-    initial = scenario.race.initial_speed_kph
-    initial_mps = None if isinstance(initial, str) else initial / 3.6
-    nodes = int(stretch_mesh(route, scenario.route.step_m, initial_mps).size)
+    changes = list(route.speed_limit_changes())
+    nodes = int(build_mesh(route.length_m, scenario.route.step_m, changes, changes + [0.0]).size)
     memory = (
         BASE_MEMORY_BYTES + MEMORY_PER_NODE_BYTES * nodes,
         BASE_MEMORY_BYTES + MEMORY_PER_NODE_BYTES * REFINEMENT_GROWTH * nodes,

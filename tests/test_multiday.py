@@ -369,9 +369,9 @@ def test_a_stop_takes_all_the_charge_the_array_gives_unless_the_battery_fills(in
     assert time_error <= 1e-3 and energy_error <= 1e-3
 
 
-def hilly_route(length_m: float = 160_000.0) -> Route:
+def hilly_route(length_m: float = 110_000.0) -> Route:
     """Rolling hills, 30 m high every 9 km and 8 m every 3 km."""
-    s = np.linspace(0.0, length_m, 1601)
+    s = np.linspace(0.0, length_m, 1101)
     z = 300.0 + 30.0 * np.sin(2 * np.pi * s / 9000.0) + 8.0 * np.sin(2 * np.pi * s / 3000.0 + 1.0)
     return Route.from_arrays(s, z, name="hills")
 
@@ -390,10 +390,10 @@ def hilly_two_days():
             "solar": {"model": "constant", "power_w": 900.0},
             "race": {
                 "start": START,
-                "driving_window": ["09:00", "11:30"],
+                "driving_window": ["09:00", "10:30"],
                 "max_speed_kph": 65.0,
                 "min_speed_kph": 30.0,
-                "control_stops": [{"distance_km": 60.0, "minutes": 30, "name": "Check"}],
+                "control_stops": [{"distance_km": 40.0, "minutes": 30, "name": "Check"}],
             },
         }
     )

@@ -37,7 +37,6 @@ from planner import physics
 from planner.errors import InfeasibleError, SolverFailure
 from planner.route import Route
 from planner.solver import SolveOptions, solve
-from planner import solver as solver_module
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Seed of the corpus (each case draws from numpy.random.default_rng([seed, index])).
@@ -66,19 +65,8 @@ KNOWN_FORWARD_DEVIATIONS = {
 #: "multi-day"): each ends in a plan whose phases pass the forward check, a diagnosis, or
 #: a failure named in ALLOWED_MULTIDAY_FAILURES.
 MULTIDAY_CASES = (0, 1, 2, 3, 6)
-ALLOWED_MULTIDAY_FAILURES: dict[int, str] = {
-    1: "Hermite-Simpson asked, five stops of 34-55 min in a 3.3 h window on 9.4 km with max_soc 0.75: "
-    "the multi-day NLP 'cannot all be met' (the multi-day core is being rebuilt, issue 13)",
-}
-KNOWN_MULTIDAY_DEVIATIONS = {
-    0: "one 10.2 km phase at max_soc 0.71: forces driven forward arrive 0.13 % late, work 0.12 % off "
-    "(the multi-day path has no refinement yet, issue 13)",
-    2: "the 13.9-19.0 km phase: forces driven forward arrive 0.57 % late, battery 0.45 % of its throughput off "
-    "(planner's own check: 3.6e-4)",
-    3: "the first phase, 13.5 km from rest over 338 m of climbing at 870 m steps: 1.3 % late, 1.8 % of the "
-    "wheel work missing (planner's own check: 6.7e-4); an 800 m interval's held force over a hill inside it "
-    "takes 52 s where the plan says 42 s, and the multi-day path does not refine (issue 13)",
-}
+ALLOWED_MULTIDAY_FAILURES: dict[int, str] = {}
+KNOWN_MULTIDAY_DEVIATIONS: dict[int, str] = {}
 
 
 def assert_consistent_or_known(plan, scenario, route, known: str) -> None:
@@ -480,18 +468,16 @@ def test_a_failed_hermite_simpson_solve_falls_back_to_the_trapezoidal_rule():
     )
 
 
-def test_a_hermite_simpson_plan_solved_again_with_a_floor_reserve_gives_a_plan(monkeypatch):
+def test_a_hermite_simpson_plan_solved_again_with_a_floor_reserve_gives_a_plan():
     # Benchmark case 155 of seed 1 (500 cases): 24 km on 5 Wh under 784 W, from rest to
     # rest, Hermite-Simpson.  Its plan dipped below the floor between nodes after the
     # refinement, and the re-solve with a reserve started from the plan's speeds, which
     # list the Hermite-Simpson midpoints too: a traceback (arrays of 2n-1 speeds on n nodes).
     # The refinement ran out at 800 nodes and 10 rounds then; with those limits the case
     # still takes the reserve path (with today's it converges before).
-    monkeypatch.setattr(solver_module, "MIN_NODE_CAP", 800)
-    monkeypatch.setattr(solver_module, "MAX_REFINEMENTS", 10)
     scenario, route = benchmark_case(155)
     assert scenario.solver.transcription == "hermite-simpson"
-    plan = solve(scenario, route, SolveOptions(quiet=True))
+    plan = solve(scenario, route, SolveOptions(quiet=True, min_node_cap=800, max_refinements=10))
     assert_consistent(plan, scenario, route)
     summary = plan.summary()
     print(f"\nfloor reserve {summary['floor_reserve_wh']:.4f} Wh, transcription {summary['transcription']}")
@@ -540,23 +526,23 @@ def test_a_refined_mesh_that_fails_from_the_previous_plan_is_tried_from_the_firs
 def test_the_refinement_stops_splitting_at_a_shortest_interval():
     # Benchmark case 269: a 12.7 km solar crawl on 5 Wh from rest to rest.  The
     # refinement halved the start's 5 m intervals down to 4 cm, and IPOPT called the
-    # 755-node problem infeasible.  Intervals under SHORTEST_SPLIT_M (1 m) are no longer split.
+    # 755-node problem infeasible.  Intervals under SolveOptions.shortest_split_m (1 m) are
+    # no longer split.
     scenario, route = benchmark_case(269)
-    plan = solve(scenario, route, SolveOptions(quiet=True))
+    options = SolveOptions(quiet=True)
+    plan = solve(scenario, route, options)
     assert_consistent(plan, scenario, route)
-    assert np.min(np.diff(plan.distance_m)) >= 0.5 * solver_module.SHORTEST_SPLIT_M - 1e-9
+    assert np.min(np.diff(plan.distance_m)) >= 0.5 * options.shortest_split_m - 1e-9
 
 
-def test_refined_solves_stopped_by_their_time_bound_end_in_a_clear_failure(monkeypatch):
+def test_refined_solves_stopped_by_their_time_bound_end_in_a_clear_failure():
     # Benchmark case 184: its first mesh is several per cent off in time and needs the
     # refinement.  With the refined solves' wall-time bound at 1 ms every refined solve
     # stops at once; the first mesh's plan then fails the check, and the failure says so,
     # with what was tried, instead of handing over the coarse plan.
-    monkeypatch.setattr(solver_module, "REFINED_MIN_WALL_TIME_S", 1e-3)
-    monkeypatch.setattr(solver_module, "REFINED_WALL_TIME_FACTOR", 0.0)
     scenario, route = benchmark_case(184)
     with pytest.raises(SolverFailure) as caught:
-        solve(scenario, route, SolveOptions(quiet=True))
+        solve(scenario, route, SolveOptions(quiet=True, refined_min_wall_time_s=1e-3, refined_wall_time_factor=0.0))
     message = str(caught.value)
     assert "failed its independent check" in message
     assert "stopped at the time limit" in message

@@ -64,7 +64,7 @@ ALICE_LATITUDE_DEG, ALICE_LONGITUDE_DEG = -23.7, 133.9
 _GEOD = pyproj.Geod(ellps="WGS84")
 
 #: A Challenger-class car (the brief's figures): 300 kg, c_D A_D 0.1 m^2, 5 kW motor.
-CHALLENGER_CAR = {"mass_kg": 300.0, "drag_area_m2": 0.1, "max_drive_power_w": 5000.0}
+CHALLENGER_CAR = {"mass_kg": 300.0, "drag_area_m2": 0.1, "mu1": 0.004, "drive_efficiency": 0.90, "max_drive_power_w": 5000.0}
 
 
 # --------------------------------------------------------------------------------------
@@ -233,7 +233,7 @@ def write_scenario(folder: Path, route: str, sun: str, wind: str) -> Path:
     write_wind_table(folder / "wind.csv")
     text = (
         f'[route]\nfile = "{name}"\nstep_m = {SMALL_ROUTE_STEP_M}\n\n'
-        f"[car]\nmass_kg = 300.0\ndrag_area_m2 = {CLI_DRAG_AREA_M2}\n\n"
+        f"[car]\nmass_kg = 300.0\ndrag_area_m2 = {CLI_DRAG_AREA_M2}\nmu1 = 0.004\ndrive_efficiency = 0.9\nmax_drive_power_w = 5000\n\n"
         "[battery]\ncapacity_wh = 150.0\ninitial_soc = 1.0\nfinal_soc = 0.0\n\n"
         f"[solar]\n{SUN_SECTIONS[sun]}\n"
         f"[environment]\nair_density_kg_m3 = {CLI_AIR_DENSITY}\n{WIND_SECTIONS[wind]}\n"

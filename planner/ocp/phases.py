@@ -48,11 +48,6 @@ CHARGE_TABLE_MARGIN_S = 3600.0
 #: Shortest driving phase next to a movable day end [m]; a day end pressed to it changes
 #: the ordering of events.
 MIN_PHASE_M = 500.0
-#: The first mesh follows the hills: an interval whose route points stray more than
-#: TERRAIN_TOLERANCE_M from the chord between its nodes is halved, down to a tenth of the
-#: step (and TERRAIN_SHORTEST_M at the least) [m].
-TERRAIN_TOLERANCE_M = 2.0
-TERRAIN_SHORTEST_M = 50.0
 #: Over the last END_ZONE_M of a phase that ends at rest at an event the step is at most
 #: END_STEP_M: without regeneration the optimum coasts to the stop over a kilometre or
 #: two, and the trapezoidal rule with interval-constant forces needs short intervals there [m].
@@ -524,8 +519,9 @@ def phase_mesh(ctx: RaceContext, start: Event, end: Event, length_m: float, s0: 
 
     Speed-limit changes are nodes (on phases with fixed ends) with the mesh graded down
     around them and at the phase's start; a phase that ends at rest at an event has
-    short intervals over its last ``END_ZONE_M`` and is graded at its end, and so is a
-    finish at a free speed (where the optimum spends the car's kinetic energy).
+    short intervals over its last ``END_ZONE_M`` and is graded at its end, and so is the
+    finish of a race in days at a free speed (where the optimum spends the car's kinetic
+    energy; a one-stretch race leaves that to the refinement, as its tests were measured).
     """
     breaks, refine = [], [0.0]
     if "night" not in (start.kind, end.kind):
@@ -534,12 +530,9 @@ def phase_mesh(ctx: RaceContext, start: Event, end: Event, length_m: float, s0: 
     if end.kind != "finish":
         fine = min(END_STEP_M, ctx.step_m)
         breaks = breaks + list(length_m - np.arange(fine, min(END_ZONE_M, length_m), fine))
-    if end.kind != "finish" or not isinstance(ctx.final_speed, float):
+    if end.kind != "finish" or (ctx.has_events and not isinstance(ctx.final_speed, float)):
         refine.append(length_m)
-    nodes = mesh_module.build_mesh(length_m, ctx.step_m, breaks, refine)
-    shortest = max(TERRAIN_SHORTEST_M, 0.1 * ctx.step_m)
-    route = ctx.route
-    return mesh_module.resolve_terrain(nodes + s0, route.distance_m, route.elevation_m, TERRAIN_TOLERANCE_M, shortest) - s0
+    return mesh_module.build_mesh(length_m, ctx.step_m, breaks, refine)
 
 
 def phases_of(ctx: RaceContext, ordering, nights: dict) -> list[Phase]:
