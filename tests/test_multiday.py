@@ -29,6 +29,7 @@ from planner.errors import InputError
 from planner.plan import J_PER_WH
 from planner.route import Route
 from planner.scenario import load_scenario, scenario_from_dict
+from required_keys import with_required_keys
 from planner.solar import SolarModel
 from planner.solver import SolveOptions, solve
 
@@ -81,12 +82,14 @@ def race_scenario(stops=(), capacity_wh: float = 2000.0, step_m: float = 2000.0)
     if stops:
         race["control_stops"] = list(stops)
     return scenario_from_dict(
-        {
-            "route": {"builtin": "flat_track", "step_m": step_m},
-            "battery": {"capacity_wh": capacity_wh, "initial_soc": 1.0},
-            "solar": {"model": "constant", "power_w": SUN_W},
-            "race": race,
-        }
+        with_required_keys(
+            {
+                "route": {"builtin": "flat_track", "step_m": step_m},
+                "battery": {"capacity_wh": capacity_wh, "initial_soc": 1.0},
+                "solar": {"model": "constant", "power_w": SUN_W},
+                "race": race,
+            }
+        )
     )
 
 
@@ -121,7 +124,7 @@ def reintegrated_deviation(plan, scenario, route) -> tuple[float, float]:
 # The clock
 # --------------------------------------------------------------------------------------
 def test_window_is_on_the_clock_of_the_start_offset():
-    race = scenario_from_dict({"route": {"builtin": "flat_track"}, "race": {"start": "2023-10-22T08:30:00+09:30", "driving_window": WINDOW}}).race
+    race = scenario_from_dict(with_required_keys({"route": {"builtin": "flat_track"}, "race": {"start": "2023-10-22T08:30:00+09:30", "driving_window": WINDOW}})).race
     clock = RaceClock.from_race(race)
     assert clock.first_day == 0
     assert clock.departure_s(0) == 0.0  # the start is inside the window
@@ -129,7 +132,7 @@ def test_window_is_on_the_clock_of_the_start_offset():
     assert clock.open_s(1) == 23.5 * 3600.0
     assert clock.close_s(3) == 3 * 86400.0 + 8.5 * 3600.0
     assert clock.iso(clock.open_s(2)) == "2023-10-24T08:00:00+09:30"
-    late = scenario_from_dict({"route": {"builtin": "flat_track"}, "race": {"start": "2023-10-22T18:00:00+09:30", "driving_window": WINDOW}}).race
+    late = scenario_from_dict(with_required_keys({"route": {"builtin": "flat_track"}, "race": {"start": "2023-10-22T18:00:00+09:30", "driving_window": WINDOW}})).race
     late_clock = RaceClock.from_race(late)
     assert late_clock.first_day == 1 and late_clock.departure_s(1) == 14 * 3600.0
 
