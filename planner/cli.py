@@ -13,7 +13,12 @@ import re
 import sys
 from pathlib import Path
 
+from .api import SolveOptions, load_route_for, solve
 from .errors import InputError, PlannerError
+from .output import check_output_folder
+from .preflight import check_on_route, estimate_resources, warnings_on_route
+from .route import list_builtin_routes
+from .scenario import describe_scenario, load_scenario
 from .text import fixed
 
 #: A message that starts with a file name ("routes/x.toml: ...", "/tmp/r.csv line 4: ...").
@@ -41,7 +46,6 @@ def _warn(sentence: str) -> None:
 
 
 def _command_routes() -> int:
-    from .route import list_builtin_routes
 
     for name, description in list_builtin_routes():
         print(f"{name:24s} {description}")
@@ -50,9 +54,6 @@ def _command_routes() -> int:
 
 def _load(args):
     """The scenario, its route, and the route checks (exit 2 on bad input)."""
-    from .preflight import check_on_route
-    from .scenario import load_scenario
-    from .solver import load_route_for
 
     scenario = load_scenario(args.scenario, args.overrides)
     route = load_route_for(scenario)
@@ -61,8 +62,6 @@ def _load(args):
 
 
 def _command_check(args) -> int:
-    from .preflight import estimate_resources, warnings_on_route
-    from .scenario import describe_scenario
 
     scenario, route = _load(args)
     for line in describe_scenario(scenario):
@@ -82,9 +81,6 @@ def _command_check(args) -> int:
 
 
 def _command_solve(args) -> int:
-    from .output import check_output_folder
-    from .preflight import warnings_on_route
-    from .solver import SolveOptions, solve
 
     scenario, route = _load(args)
     check_output_folder(args.out)

@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from . import mathops as m
+from .interpolate import monotone_cubic
 
 #: Gas constant of dry air [J kg^-1 K^-1] (chapter: 0.287 kJ/(kg K)).
 GAS_CONSTANT_AIR = 287.0
@@ -374,7 +375,6 @@ class YawDragFactor:
     SAMPLE_STEP_DEG = 0.5
 
     def __init__(self, yaw_deg, factor):
-        from .interpolate import monotone_cubic
 
         yaw = np.abs(np.asarray(yaw_deg, dtype=float))
         values = np.asarray(factor, dtype=float)

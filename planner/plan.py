@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .output import write_output_set
+from .plot import plan_figure_png
 from .text import fixed
 
 J_PER_WH = 3600.0
@@ -170,7 +172,6 @@ class Plan:
         ``summary.json``, whose ``files`` lists them all (itself included)."""
         contents = {"profile.csv": self.profile_csv().encode()}
         if plot:
-            from .plot import plan_figure_png
 
             contents["profile.png"] = plan_figure_png(self)
         summary = self.summary()
@@ -208,7 +209,6 @@ class Plan:
     def write_set(self, out_dir, plot: bool = True):
         """:meth:`write`, returning the :class:`planner.output.WrittenSet` (the files and
         the earlier run's files replaced)."""
-        from .output import write_output_set
 
         return write_output_set(out_dir, self.output_files(plot))
 

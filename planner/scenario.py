@@ -96,6 +96,10 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .errors import InputError
+from .limits import top_speed_bound_mps
+from .physics import STANDARD_GRAVITY, air_density
+from .route import builtin_route_names, find_builtin_route
+from .text import readable
 
 
 @dataclass
@@ -180,7 +184,6 @@ class Environment:
     def density(self) -> float:
         """Air density [kg m^-3], from pressure and temperature when both are given."""
         if self.air_pressure_pa is not None and self.air_temperature_k is not None:
-            from .physics import air_density
 
             return air_density(self.air_pressure_pa, self.air_temperature_k)
         return self.air_density_kg_m3
@@ -879,7 +882,6 @@ def _build_route(reader: _Reader, values: dict[str, Any]) -> RouteConfig:
             f"[route] has {what}; give exactly one, a CSV/GPX file or the name of a built-in route"
         )
     if "builtin" in values:
-        from .route import builtin_route_names, find_builtin_route
 
         if find_builtin_route(values["builtin"]) is None:
             available = ", ".join(builtin_route_names()) or "none"
@@ -964,7 +966,6 @@ def _build_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, A
         )
     environment = Environment(**values)
     if gas:
-        from .physics import air_density
 
         density = air_density(environment.air_pressure_pa, environment.air_temperature_k)
         environment.air_density_kg_m3 = float(density)
@@ -1023,9 +1024,6 @@ def _check_lift(reader: _Reader, scenario: Scenario, raw_car: dict[str, Any]) ->
     The speed range is up to ``race.max_speed_kph`` or the car's top speed on the level,
     whichever is lower, plus any constant headwind.
     """
-    from .limits import top_speed_bound_mps
-    from .physics import STANDARD_GRAVITY
-    from .text import readable
 
     car, density = scenario.car, scenario.environment.density
     if car.lift_area_m2 <= 0.0:
