@@ -16,12 +16,75 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from .output import write_output_set
 from .plot import plan_figure_png
 from .text import fixed
 
 J_PER_WH = 3600.0
+
+
+@dataclass(frozen=True)
+class DaySummary:
+    """One day of a race in days (``summary.json``'s ``days``).
+
+    Attributes
+    ----------
+    day : day number, 1 first [-]
+    start_time_s, end_time_s : clock since the race start [s]
+    start_clock, end_clock : local clock, ISO 8601 with offset (or None)
+    start_distance_m, end_distance_m : [m]
+    driving_time_s : [s]
+    stopped_at : "roadside", a control stop's name, or "finish"
+    start_energy_wh, end_energy_wh : battery [Wh]
+    solar_driving_wh, stop_charge_wh, overnight_charge_wh, overnight_charge_available_wh : [Wh]
+    energy_in_wh, energy_out_wh : [Wh]
+    """
+
+    day: int
+    start_time_s: float
+    end_time_s: float
+    start_clock: str | None
+    end_clock: str | None
+    start_distance_m: float
+    end_distance_m: float
+    driving_time_s: float
+    stopped_at: str
+    start_energy_wh: float
+    end_energy_wh: float
+    solar_driving_wh: float
+    stop_charge_wh: float
+    overnight_charge_wh: float
+    overnight_charge_available_wh: float
+    energy_in_wh: float
+    energy_out_wh: float
+
+
+@dataclass(frozen=True)
+class StopSummary:
+    """One control stop of a race (``summary.json``'s ``stops``).
+
+    Attributes
+    ----------
+    name : its name; distance_m : where [m]; minutes : how long [min]; day : day number [-]
+    arrival_time_s, departure_time_s : clock since the race start [s]
+    arrival_clock, departure_clock : local clock, ISO 8601 with offset (or None)
+    overnight : reached in the day's last minutes, served partly the next morning
+    charge_wh, charge_available_wh : what the battery took, and what the array gave [Wh]
+    """
+
+    name: str
+    distance_m: float
+    minutes: float
+    day: int
+    arrival_time_s: float
+    departure_time_s: float
+    arrival_clock: str | None
+    departure_clock: str | None
+    overnight: bool
+    charge_wh: float
+    charge_available_wh: float
 
 
 @dataclass
@@ -74,6 +137,26 @@ class Plan:
     summary_extra: dict = field(default_factory=dict)
 
     # ---- derived ---------------------------------------------------------------
+    @property
+    def days(self) -> list[DaySummary]:
+        """The days of a race in days (empty for one stretch)."""
+        return [DaySummary(**entry) for entry in self.summary_extra.get("days", [])]
+
+    @property
+    def stops(self) -> list[StopSummary]:
+        """The control stops of the race, in order (empty without)."""
+        return [StopSummary(**entry) for entry in self.summary_extra.get("stops", [])]
+
+    @property
+    def min_soc_floor(self) -> float | None:
+        """The battery's floor as a state of charge [-], where the plan records it."""
+        return self.summary_extra.get("min_soc_floor")
+
+    def to_frame(self):
+        """The profile as a pandas DataFrame, one row per node, units in the column
+        names (the columns of ``profile.csv``)."""
+        return pd.DataFrame({name: np.asarray(values) for name, values in self.profile_columns().items()})
+
     @property
     def soc(self) -> np.ndarray:
         """State of charge [-]."""

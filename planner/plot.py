@@ -29,15 +29,13 @@ def _clock_labels(plan, ax):
 
 def _mark_events(plan, axes):
     """Vertical lines at day ends and control stops, if the plan has them."""
-    days = plan.summary_extra.get("days", [])
-    stops = plan.summary_extra.get("stops", [])
-    for day in days[:-1]:
+    for day in plan.days[:-1]:
         for ax in axes:
-            ax.axvline(day["end_distance_m"] / 1000.0, color="0.4", lw=0.8, ls="--")
-    for stop in stops:
+            ax.axvline(day.end_distance_m / 1000.0, color="0.4", lw=0.8, ls="--")
+    for stop in plan.stops:
         for ax in axes:
-            ax.axvline(stop["distance_m"] / 1000.0, color="tab:purple", lw=0.8, ls=":")
-        axes[0].annotate(stop.get("name", ""), (stop["distance_m"] / 1000.0, axes[0].get_ylim()[1]), fontsize=7,
+            ax.axvline(stop.distance_m / 1000.0, color="tab:purple", lw=0.8, ls=":")
+        axes[0].annotate(stop.name, (stop.distance_m / 1000.0, axes[0].get_ylim()[1]), fontsize=7,
                          rotation=90, va="top", ha="right", color="tab:purple")
 
 
@@ -73,7 +71,7 @@ def plan_figure(plan, figure=None):
     elevation_ax.set_ylabel("elevation [m]")
 
     soc_ax.plot(km, plan.soc * 100.0, color="tab:green", lw=1.5)
-    floor = plan.summary_extra.get("min_soc_floor")
+    floor = plan.min_soc_floor
     if floor is not None:
         soc_ax.axhline(floor * 100.0, color="tab:red", lw=0.8, ls="--", label="floor")
     soc_ax.set_ylabel("SOC [%]")
