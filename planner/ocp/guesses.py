@@ -87,7 +87,8 @@ def drive_stretch(model: VehicleModel, stretch, boundary, speed, substeps: int =
 
 def guess_phase(ctx: RaceContext, phase, index: int, count: int, s0: float, s1: float, time_s: float, energy_j: float, start: Start, transcription):
     """One phase driven at the start's speeds: (node distances [m], values)."""
-    nodes = s0 + phase.tau * max(s1 - s0, MIN_PHASE_M)
+    # (a day's end is kept a shortest phase beyond its start; fixed ends are where they are)
+    nodes = s0 + phase.tau * (max(s1 - s0, MIN_PHASE_M) if phase.movable else s1 - s0)
     stretch = ctx.stretch(nodes)
     boundary = phase_boundary(ctx, index, count, time_s, energy_j)
     wished = np.asarray(start.speed_at(nodes), dtype=float)

@@ -544,7 +544,8 @@ def phases_of(ctx: RaceContext, ordering, nights: dict) -> list[Phase]:
     phases = []
     for a, b in zip(events[:-1], events[1:]):
         s0, s1 = position(ctx, a, nights), position(ctx, b, nights)
-        nodes = phase_mesh(ctx, a, b, max(s1 - s0, MIN_PHASE_M), s0)
+        movable = "night" in (a.kind, b.kind)
+        nodes = phase_mesh(ctx, a, b, max(s1 - s0, MIN_PHASE_M) if movable else s1 - s0, s0)
         phases.append(Phase(a, b, day, nodes / nodes[-1]))
         if b.kind in ("night", "night_at_stop"):
             day += 1
