@@ -31,10 +31,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from planner.errors import PlannerError  # noqa: E402
-from planner.route import Route  # noqa: E402
-from planner.scenario import scenario_from_dict  # noqa: E402
-from planner.solver import SolveOptions, solve  # noqa: E402
+from planner import PlannerError, Route, SolveOptions, scenario_from_dict  # noqa: E402
+from planner.api import solve  # noqa: E402
 
 #: Route length [m].
 LENGTH_M = 3_000_000.0

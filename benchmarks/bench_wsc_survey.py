@@ -16,27 +16,26 @@ Challenger-class car (300 kg, c_D A_D 0.1 m^2, 5 kW motor, the planner's default
 otherwise), a 5 kWh battery from full to empty, a standing start and a free finish.
 
 The wall time is split into phases by timing the planner's own steps as ``solve`` calls
-them (the functions of ``planner.solver`` and ``casadi.nlpsol`` are wrapped for the run;
-no planner file is changed).  Nested calls count for the innermost phase only:
+them (the core's functions, looked up where the driver calls them, and ``casadi.nlpsol``
+are wrapped for the run; no planner file is changed).  Nested calls count for the
+innermost phase only:
 
 route load
     ``planner.route.load_route`` (read, clean, resample, smooth, headings)
 solar model
-    ``planner.solver.models_for``: the clear-sky grid (pvlib) and its splines
+    ``planner.api.models_for``: the clear-sky grid (pvlib) and its splines
 guess
-    cruise-speed search, the dynamic-programming guess where it applies, and the
-    guess's states and controls (each mesh round)
+    the first guesses (cruise-speed search, the dynamic-programming guess where it
+    applies) and each start's phase guesses (``first_guess``, ``guess_phases``)
 NLP build
-    ``transcribe`` (the CasADi expression graph) and ``casadi.nlpsol`` (the solver)
+    ``build_race_nlp`` (the CasADi expression graph) and ``casadi.nlpsol`` (the solver)
 IPOPT
     the solver calls; their iterations, and the share IPOPT reports for evaluating the
     NLP functions (``t_wall_nlp_*``)
 verification
-    re-simulations after every round and the final check (``resimulate_plan``,
-    ``verify_plan``)
+    the re-simulation of every phase after every round (``check_race``)
 plan and mesh
-    ``build_plan``, ``sample_stretch``, ``refine_nodes``, ``stretch_mesh``,
-    ``check_climbable``
+    ``phase_plans``, ``phases_of``, ``refined_phases``, ``assemble``
 other
     the rest of ``solve`` (scales, bookkeeping)
 """
@@ -53,31 +52,26 @@ import casadi
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from planner.errors import PlannerError  # noqa: E402
+import planner  # noqa: E402
+from planner import api as _api  # noqa: E402  (instrumented, not called)
+from planner.ocp import drive as _drive  # noqa: E402  (instrumented, not called)
 from planner.route import load_route  # noqa: E402
-from planner.scenario import scenario_from_dict  # noqa: E402
-from planner.solver import SolveOptions, solve  # noqa: E402
-
-SOLVE_MODULE = sys.modules["planner.solver"]  # `planner.solver` is also the name of the function
 #: The survey, located as the tests locate it (the repository is a sibling of shared/).
 SURVEY = Path(__file__).resolve().parents[2] / "shared" / "routes" / "wsc2023_baseroute_lat_lon_elev.csv"
 #: Target of the whole run [s].
 TARGET_S = 10.0
 
+#: (module, name) of each timed step, as the module that calls it sees it, and its phase.
 PHASE_OF = {
-    "models_for": "solar model",
-    "cruise_guess": "guess",
-    "minimum_cruise_energy": "guess",
-    "dp_guess": "guess",
-    "_guess_from_speed": "guess",
-    "transcribe": "NLP build",
-    "resimulate_plan": "verification",
-    "verify_plan": "verification",
-    "build_plan": "plan and mesh",
-    "sample_stretch": "plan and mesh",
-    "refine_nodes": "plan and mesh",
-    "stretch_mesh": "plan and mesh",
-    "check_climbable": "plan and mesh",
+    (_api, "models_for"): "solar model",
+    (_drive, "first_guess"): "guess",
+    (_drive, "guess_phases"): "guess",
+    (_drive, "build_race_nlp"): "NLP build",
+    (_drive, "phase_plans"): "plan and mesh",
+    (_drive, "phases_of"): "plan and mesh",
+    (_drive, "refined_phases"): "plan and mesh",
+    (_drive, "assemble"): "plan and mesh",
+    (_drive.checks, "check_race"): "verification",
 }
 PHASES = ("route load", "solar model", "guess", "NLP build", "IPOPT", "verification", "plan and mesh", "other")
 
@@ -152,9 +146,9 @@ class TimedSolver:
 
 def instrument(clock: PhaseClock, rounds: list) -> list:
     """Wrap the planner's steps and casadi.nlpsol; returns what to restore afterwards."""
-    saved = [(SOLVE_MODULE, name, getattr(SOLVE_MODULE, name)) for name in PHASE_OF]
-    for name, phase in PHASE_OF.items():
-        setattr(SOLVE_MODULE, name, clock.wrap(phase, getattr(SOLVE_MODULE, name)))
+    saved = [(module, name, getattr(module, name)) for module, name in PHASE_OF]
+    for (module, name), phase in PHASE_OF.items():
+        setattr(module, name, clock.wrap(phase, getattr(module, name)))
     build = casadi.nlpsol
     saved.append((casadi, "nlpsol", build))
 
@@ -179,7 +173,7 @@ def survey_scenario(step_m: float, constant_sun_w: float | None = None):
     sun = {"model": "clear-sky", "array_area_m2": 4.0, "array_efficiency": 0.24}
     if constant_sun_w is not None:
         sun = {"model": "constant", "power_w": constant_sun_w}
-    return scenario_from_dict(
+    return planner.scenario_from_dict(
         {
             "route": {"builtin": "flat_track", "step_m": step_m},  # replaced by the survey
             "car": {"mass_kg": 300.0, "drag_area_m2": 0.1, "mu1": 0.004, "drive_efficiency": 0.90, "max_drive_power_w": 5000.0},
@@ -210,8 +204,8 @@ def main(argv=None) -> int:
     saved = instrument(clock, rounds)
     solve_start = time.perf_counter()
     try:
-        plan = solve(scenario, route, SolveOptions(quiet=True, step_m=args.step_m))
-    except PlannerError as error:
+        plan = planner.solve(scenario, route, quiet=True, step_m=args.step_m)
+    except planner.PlannerError as error:
         print(f"bench_wsc_survey: no plan: {error}", file=sys.stderr)
         return 1
     finally:

@@ -511,7 +511,8 @@ def failure_classes(case: RandomCase, message: str) -> tuple[str, ...]:
     forces); a diagnosis for the report, not a proof.
     """
     from planner.errors import PlannerError
-    from planner.solver import SolveOptions, solve
+    from planner import SolveOptions
+    from planner.api import solve
 
     race, battery = case.sections["race"], case.sections["battery"]
     sun = case.sections["solar"]["power_w"] > 0.0
@@ -557,7 +558,8 @@ def run_case(
     With ``classify``, a solver failure is also given its :func:`failure_classes` (their
     extra solve is not counted in the outcome's time).
     """
-    from planner.solver import SolveOptions, solve
+    from planner import SolveOptions
+    from planner.api import solve
 
     clock = time.perf_counter()
     description = f"seed {seed} case {index}"
