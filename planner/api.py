@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import replace
 from pathlib import Path
 
 from .errors import InfeasibleError, InputError, SolverFailure
@@ -22,6 +23,7 @@ from .ocp.check import check_race
 from .ocp.solution import split_phases
 from .ocp.guesses import CruiseRun
 from .ocp.phases import RaceClock, RaceContext
+from .limits import top_speed_bound_mps
 from .plan import Plan
 from .problem import VehicleModel
 from .route import load_builtin_route, load_route
@@ -56,6 +58,8 @@ def models_for(scenario: Scenario, route, horizon_s: float):
 def _horizons_s(scenario: Scenario, route, own_sun: bool) -> list[float]:
     """How far the sun's tables reach, first and (if a plan is slower) then [s]."""
     clock = RaceClock.from_race(scenario.race)
+    if scenario.race.objective == "distance":
+        return [(scenario.race.end - scenario.race.start).total_seconds() + 3600.0]
     if clock.window_s is None and not scenario.race.control_stops:
         horizons = [route.length_m / speed + 3600.0 for speed in (HORIZON_SPEED_MPS, SLOWEST_SPEED_MPS)]
         # only the clear-sky tables depend on the horizon
@@ -76,19 +80,30 @@ def race_context(scenario: Scenario, route, options: SolveOptions, horizon_s: fl
     return ctx
 
 
+def circuit_laps(scenario: Scenario, lap) -> int:
+    """How many laps of a circuit to lay out for a race for distance: more than the car
+    could drive by the deadline at its top speed (the race's, or its own on the level) [-]."""
+    car = scenario.car
+    top_mps = min(scenario.race.max_speed_kph / 3.6, top_speed_bound_mps(car.max_drive_power_w, car.drag_area_m2, scenario.environment.density, car.mass_kg))
+    reach_m = top_mps * (scenario.race.end - scenario.race.start).total_seconds()
+    return int(math.ceil(reach_m / lap.length_m)) + 1
+
+
 def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, solar_model=None, wind_model=None) -> Plan:
-    """The minimum-time plan of a scenario: one stretch or a race in days.
+    """The optimal plan of a scenario: to the finish soonest, or (``race.objective =
+    "distance"``) as far as possible by ``race.end``, round a circuit where ``route.loop``.
 
     Parameters
     ----------
     scenario : the scenario
-    route : a :class:`planner.route.Route`; loaded from the scenario when None
+    route : a :class:`planner.route.Route` (one lap of a circuit); loaded from the scenario when None
     options : :class:`planner.ocp.drive.SolveOptions`
     solar_model, wind_model : override the scenario's sun and wind models
 
     Returns
     -------
-    :class:`planner.plan.Plan`, re-simulated and within tolerance
+    :class:`planner.plan.Plan`, re-simulated and within tolerance; a circuit's summary
+    has ``laps`` (and, with ``race.whole_laps``, the plan of the whole laps reached)
 
     Raises
     ------
@@ -99,6 +114,45 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
     """
     options = options or SolveOptions()
     route = route if route is not None else load_route_for(scenario)
+    if scenario.race.objective == "distance" and route.speed_limit_changes().size:
+        # the movable finish shifts every node of its phase: a limit change would leave its node
+        raise InputError(
+            f"{scenario.source or 'scenario'}: race.objective = \"distance\" is not supported yet on a route whose "
+            f"speed limit changes ({route.name or route.source} has {route.speed_limit_changes().size}); "
+            "use race.max_speed_kph for one limit"
+        )
+    if not scenario.route.loop:
+        return _solve_route(scenario, route, options, solar_model, wind_model)
+    lap_m = route.length_m
+    relaxed = _solve_route(scenario, route.repeated(circuit_laps(scenario, route)), options, solar_model, wind_model)
+    distance = float(relaxed.distance_m[-1])
+    relaxed.summary_extra.update({"laps": distance / lap_m, "lap_m": lap_m})
+    if not scenario.race.whole_laps:
+        return relaxed
+    # The relaxed optimum is the farthest any plan gets by the deadline, so n + 1 laps
+    # cannot be driven; n laps are driven soonest by the race to a finish n laps away.
+    laps = int(math.floor(distance / lap_m + 1e-9))
+    if laps < 1:
+        raise InfeasibleError(
+            f"not one whole lap of {lap_m / 1000:.3f} km by race.end: the farthest plan drives {distance / 1000:.3f} km."
+        )
+    race = replace(scenario.race, objective="time", end=None, whole_laps=False)
+    fixed = replace(scenario, race=race, route=replace(scenario.route, loop=False))
+    plan = _solve_route(fixed, route.repeated(laps), options, solar_model, wind_model)
+    plan.summary_extra.update(
+        {
+            "laps": laps,
+            "lap_m": lap_m,
+            "relaxed_distance_m": distance,
+            "whole_laps_rule": f"{laps} laps: {laps + 1} would need {(laps + 1) * lap_m / 1000:.3f} km, beyond the "
+            f"farthest plan by the deadline ({distance / 1000:.3f} km); {laps} laps are driven in the soonest time",
+        }
+    )
+    return plan
+
+
+def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None) -> Plan:
+    """:func:`solve` on one route as given (a circuit laid out already)."""
     if (scenario.environment.wind_speed_mps or scenario.environment.wind_file) and not route.has_coordinates:
         raise InputError(
             f"{scenario.source or 'scenario'}: wind needs the car's heading, but route "

@@ -393,6 +393,28 @@ class Route:
         return _build_route(profile, name, source, _check_smoothing(smoothing_m, label))
 
 
+    def repeated(self, laps: int) -> "Route":
+        """A circuit driven ``laps`` times: this route (one lap) laid end to end [-].
+
+        The next lap starts at the lap's last point, with the values of the lap's first
+        point (its elevation and the limit from there on); a circuit whose end is not at
+        its start's height gets a step there, as the data say.
+        """
+        lap = self.length_m
+        count = self.distance_m.size - 1
+        pick = lambda values: None if values is None else np.concatenate([values[:-1]] * laps + [values[-1:]])
+        distance = np.concatenate([self.distance_m[:-1] + k * lap for k in range(laps)] + [self.distance_m[-1:] + (laps - 1) * lap])
+        return Route.from_arrays(
+            distance,
+            pick(self.elevation_m),
+            speed_limit_kph=pick(self.speed_limit_kph),
+            latitude_deg=pick(self.latitude_deg),
+            longitude_deg=pick(self.longitude_deg),
+            name=f"{self.name or 'circuit'} x {laps} laps" if count else self.name,
+            source=self.source,
+        )
+
+
 # --------------------------------------------------------------------------------------
 # Loading files
 # --------------------------------------------------------------------------------------

@@ -108,6 +108,7 @@ class RouteConfig:
     builtin: str | None = None        # name of a route shipped in routes/
     step_m: float = 500.0             # target collocation interval [m]
     smoothing_m: float | None = None  # elevation smoothing length [m]; None = importer default
+    loop: bool = False                # the route is a circuit, one lap, that repeats
 
 
 @dataclass
@@ -207,6 +208,9 @@ class Race:
     control_stops: list[ControlStop] = field(default_factory=list)
     charge_while_stopped: bool = True
     stationary_tilt_deg: float = 0.0
+    objective: str = "time"                   # "time" (to the finish) or "distance" (by race.end)
+    end: _dt.datetime | None = None           # the deadline of a distance race
+    whole_laps: bool = False                  # circuits: count only whole laps
 
 
 @dataclass
@@ -309,6 +313,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "builtin": _Key("string"),
         "step_m": _Key("number", _POSITIVE, unit="m"),
         "smoothing_m": _Key("number", _NON_NEGATIVE, unit="m"),
+        "loop": _Key("bool"),
     },
     "car": {
         "mass_kg": _Key("number", _MASS, unit="kg"),
@@ -362,6 +367,10 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "control_stops": _Key("stops"),
         "charge_while_stopped": _Key("bool"),
         "stationary_tilt_deg": _Key("number", _TILT, unit="deg"),
+        "objective": _Key("choice", choices=("time", "distance")),
+        "end": _Key("start"),
+        "whole_laps": _Key("bool"),
+        "loops": _Key("string"),
     },
     "solver": {
         "transcription": _Key("choice", choices=_TRANSCRIPTIONS),
@@ -973,7 +982,15 @@ def _build_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, A
 
 
 def _build_race(reader: _Reader, raw: dict[str, Any], values: dict[str, Any]) -> Race:
+    if "loops" in values:
+        reader.fail("race.loops (optional loops of a stage) is not supported yet; plan the base route, or each loop as its own race")
     race = Race(**values)
+    if race.objective == "distance" and race.end is None:
+        reader.fail('race.objective = "distance" needs race.end, the deadline, such as 2024-07-20T18:00:00-05:00')
+    if race.objective != "distance":
+        for key in ("end", "whole_laps"):
+            if key in values:
+                reader.fail(f'race.{key} applies only to race.objective = "distance"; remove it or set the objective')
     if race.max_speed_kph < race.min_speed_kph:
         least = _number_text(race.min_speed_kph)
         reader.fail(
@@ -1171,6 +1188,15 @@ def _build(data: Any, reader: _Reader, overrides: list[str] | dict | None) -> Sc
         _require_clock(reader, scenario.race, raw["race"].get("start"), 'solar.model = "clear-sky"')
     if scenario.race.driving_window is not None:
         _require_clock(reader, scenario.race, raw["race"].get("start"), "race.driving_window")
+    race = scenario.race
+    if race.objective == "distance":
+        _require_clock(reader, race, raw["race"].get("start"), 'race.objective = "distance"')
+        if race.end.utcoffset() is None or race.end <= race.start:
+            reader.fail(f"{reader.name('race.end', raw['race'].get('end'))} must be after race.start, with a UTC offset")
+    if race.whole_laps and not scenario.route.loop:
+        reader.fail("race.whole_laps counts laps of a circuit: it needs route.loop = true")
+    if scenario.route.loop and race.objective != "distance":
+        reader.fail('route.loop = true repeats the lap until the deadline: it needs race.objective = "distance" and race.end')
     return scenario
 
 

@@ -1,10 +1,12 @@
 """Write the built-in routes of this folder, so that they are reproducible.
 
-    python routes/make_synthetic_routes.py        # rewrites the three CSV files here
+    python routes/make_synthetic_routes.py        # rewrites the four CSV files here
 
 - ``flat_track.csv``: 20 km of level road at 100 m, no speed limits.
 - ``hilly_road.csv``: 60 km of rolling hills, a sum of three sinusoids (formula below),
   a 100 km/h limit with a 60 km/h "town" from 20 km to 23 km.
+- ``grand_prix_circuit.csv``: a 5.0 km closed circuit for laps (Formula Sun Grand Prix
+  style), 8 m of rise and fall over the lap (a sinusoid), no speed limits.
 - ``wsc_stuart_highway.csv``: the World Solar Challenge route Darwin -> Adelaide from
   public facts (control-stop distances, town coordinates, approximate elevations).
 
@@ -53,6 +55,24 @@ def write_flat_track() -> None:
     ]
     lines += [f"{km:.1f},100.0" for km in range(0, 21)]
     (HERE / "flat_track.csv").write_text("\n".join(lines) + "\n")
+
+
+#: The circuit: its lap [m], point spacing [m] and the amplitude of its rise and fall [m].
+CIRCUIT_LAP_M, CIRCUIT_STEP_M, CIRCUIT_RISE_M = 5000.0, 50.0, 4.0
+
+
+def write_grand_prix_circuit() -> None:
+    count = int(round(CIRCUIT_LAP_M / CIRCUIT_STEP_M))
+    lines = [
+        "# Grand prix circuit: a 5.0 km lap for races of laps, 4 m above and below 220 m, no speed limits.",
+        "# Synthetic (routes/make_synthetic_routes.py); its end is its start (route.loop = true repeats it).",
+        "# planner: smoothing_m = 0",
+        "distance_m,elevation_m",
+    ]
+    for i in range(count + 1):
+        x = i * CIRCUIT_STEP_M
+        lines.append(f"{x:.1f},{220.0 + CIRCUIT_RISE_M * math.sin(2.0 * math.pi * x / CIRCUIT_LAP_M):.3f}")
+    (HERE / "grand_prix_circuit.csv").write_text("\n".join(lines) + "\n")
 
 
 def write_hilly_road() -> None:
@@ -193,6 +213,7 @@ def write_wsc_stuart_highway() -> None:
 def main() -> None:
     write_flat_track()
     write_hilly_road()
+    write_grand_prix_circuit()
     write_wsc_stuart_highway()
 
 

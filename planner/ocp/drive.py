@@ -43,7 +43,7 @@ from .guesses import (
     typical_speed,
 )
 from .nlp import build_race_nlp, pack_guess, solved_phases
-from .phases import MIN_PHASE_M, Event, RaceContext, describe_ordering, phase_boundary, phases_of, position
+from .phases import DEADLINE, MIN_PHASE_M, Event, RaceContext, describe_ordering, phase_boundary, phases_of, position
 from .program import SUCCESS, Scales, describe_status, ipopt_options, run_solver
 from .solution import assemble, phase_plans, summaries
 from .transcriptions import Trapezoidal, transcription_named
@@ -130,6 +130,16 @@ class Solution:
     status: str
     seconds: float
     start: str
+
+    @property
+    def distance_m(self) -> float:
+        """How far the race goes [m]."""
+        return float(self.nodes[-1][-1])
+
+    @property
+    def score(self) -> float:
+        """What the race minimises: the arrival [s], or minus the distance of a race for it [m]."""
+        return -self.distance_m if DEADLINE in self.nights else self.arrival_s
 
     @property
     def node_count(self) -> int:
@@ -266,7 +276,7 @@ def next_ordering(ctx: RaceContext, solution: Solution):
             ordering[at : at + 2] = [Event("night_at_stop", a.day, b.stop)]
             nights.pop(a.day)
             return tuple(ordering), nights, f"day {a.day} ends at {ctx.stops[b.stop].name}"
-        if a.kind == "night" and b.kind == "finish":
+        if a.kind == "night" and b.kind in ("finish", "deadline"):
             ordering.remove(a)
             nights.pop(a.day)
             return tuple(ordering), nights, f"the race finishes on day {a.day}"
@@ -318,6 +328,7 @@ def search_orderings(ctx: RaceContext, options: SolveOptions, transcription, fir
                 "ordering": describe_ordering(ordering, ctx.stops),
                 "status": solution.status if solution else run.attempts[-1].split(": ")[-1],
                 "arrival_time_s": solution.arrival_s if solution else math.inf,
+                "distance_m": solution.distance_m if solution else None,
                 "solve_time_s": solution.seconds if solution else None,
             }
         )
@@ -342,7 +353,7 @@ def search_orderings(ctx: RaceContext, options: SolveOptions, transcription, fir
         if ordering in seen:
             history[-1]["next"] += " (already solved: the better of the two is kept)"
             break
-    best = min(solutions, key=lambda s: s.arrival_s) if solutions else None
+    best = min(solutions, key=lambda s: s.score) if solutions else None
     stable = bool(solutions) and "next" not in history[len(solutions) - 1] and best.ordering == solutions[-1].ordering
     return best, history, stable
 
@@ -464,8 +475,11 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
             "first_guess": solution.start if not ctx.has_events else first.name,
             "solver_status": solution.status,
             "resimulation": checks.report(plans, check),
+            "objective": ctx.scenario.race.objective,
         }
     )
+    if ctx.end_s is not None:
+        plan.summary_extra["loops_driven"] = {}
     if ctx.has_events:
         days, stops = summaries(ctx, solution.phases, plans)
         plan.summary_extra.update(

@@ -25,7 +25,7 @@ from ..plan import J_PER_WH
 from ..problem import CREEP_SPEED, KPH, VehicleModel
 from ..resimulate import resimulate
 from ..solar import ConstantSolar
-from .phases import MIN_PHASE_M, Event, RaceContext, link_charge, link_time, phase_boundary, position
+from .phases import DEADLINE, MIN_PHASE_M, Event, RaceContext, link_charge, link_time, phase_boundary, position
 
 #: Most days a race may take [-].
 MAX_DAYS = 40
@@ -116,15 +116,18 @@ def guess_phases(ctx: RaceContext, phases, nights: dict, start: Start, transcrip
     time, energy = ctx.clock.departure_s(ctx.clock.first_day), ctx.initial_energy_j
     for index, phase in enumerate(phases):
         s0, s1 = position(ctx, phase.start, nights), position(ctx, phase.end, nights)
-        close = ctx.clock.close_s(phase.day)
+        close = ctx.closing_s(phase.day)
+        movable_end = phase.end.kind in ("night", "deadline")
         for _ in range(4):
             nodes, values = guess_phase(ctx, phase, index, len(phases), s0, s1, time, energy, start, transcription)
             took = float(values["time"][-1]) - time
-            if phase.end.kind != "night" or abs(float(values["time"][-1]) - close) < 1.0 or took <= 0.0:
+            if not movable_end or abs(float(values["time"][-1]) - close) < 1.0 or took <= 0.0:
                 break
-            low, high = ctx.charges.night_range(phase.end.day, default=(0.0, ctx.length_m))
+            low, high = (0.0, ctx.length_m)
+            if phase.end.kind == "night":
+                low, high = ctx.charges.night_range(phase.end.day, default=(0.0, ctx.length_m))
             s1 = float(np.clip(s0 + (s1 - s0) * (close - time) / took, max(s0 + MIN_PHASE_M, low), high))
-            nights[phase.end.day] = s1
+            nights[phase.end.day if phase.end.kind == "night" else DEADLINE] = s1
         if math.isfinite(close):
             values["time"] = np.minimum(values["time"], close)
         guesses.append(PhaseGuess(nodes, values))
@@ -132,7 +135,7 @@ def guess_phases(ctx: RaceContext, phases, nights: dict, start: Start, transcrip
         if phase.end.kind == "night_at_stop":
             duration = ctx.stops[phase.end.stop].duration_s
             arrival = min(max(arrival, close - duration), close)
-        if phase.end.kind != "finish":
+        if phase.end.kind not in ("finish", "deadline"):
             charge = float(link_charge(ctx, phase.end, arrival, s1, guessing=True))
             time = float(link_time(ctx, phase.end, arrival))
             energy = min(float(values["energy"][-1]) + charge, ctx.max_energy_j)
@@ -269,7 +272,7 @@ class CruiseRun:
     ----------
     speed_mps : the cruise speed [m s^-1]
     ordering : the events met, in order
-    night_m : where each day ended, by calendar day [m]
+    night_m : where each day ended, by calendar day, and a distance race's end [m]
     lowest_margin_j : least battery energy above the floor anywhere, and the final energy
         above its floor (the smaller) [J]; negative when the battery runs short
     finish_s : arrival at the finish [s], inf when the race took too many days
@@ -345,16 +348,23 @@ def simulate_cruise(ctx: RaceContext, cruise_mps: float) -> CruiseRun:
     ordering, nights = [], {}
     next_stop = 0
     while True:
-        close = clock.close_s(day)
+        close = ctx.closing_s(day)
         target = stops[next_stop].distance_m if next_stop < len(stops) else ctx.length_m
         arrival = time + track.time_at(target) - track.time_at(here)
+        if ctx.end_s is not None and min(arrival, close) >= ctx.end_s:
+            # the deadline comes first: the race ends where the cruise is then
+            end = track.position_after(here, ctx.end_s - time)
+            _, energy, low = track.drive(ctx, here, end, time, energy)
+            lowest = min(lowest, low - ctx.min_energy_j, energy - ctx.final_min_energy_j)
+            return CruiseRun(cruise_mps, tuple(ordering), nights | {DEADLINE: end}, lowest, ctx.end_s)
         if arrival <= close:
             time, energy, low = track.drive(ctx, here, target, time, energy)
             lowest = min(lowest, low - ctx.min_energy_j)
             here = target
             if next_stop >= len(stops):
                 lowest = min(lowest, energy - ctx.final_min_energy_j)
-                return CruiseRun(cruise_mps, tuple(ordering), nights, lowest, time)
+                ends = nights if ctx.end_s is None else nights | {DEADLINE: ctx.length_m}  # the route ran out first
+                return CruiseRun(cruise_mps, tuple(ordering), ends, lowest, time)
             stop = stops[next_stop]
             if time + stop.duration_s <= close:
                 ordering.append(Event("stop", day, next_stop))

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..problem import CREEP_SPEED, OVERLAP_PENALTY
 from .guesses import PhaseGuess
-from .phases import MIN_PHASE_M, RaceContext, link_charge, link_time, phase_boundary, position
+from .phases import DEADLINE, MIN_PHASE_M, RaceContext, link_charge, link_time, phase_boundary, position
 from .program import Program, Scales
 from .transcriptions import PhaseBounds, PhaseEnds, PhaseRoute, Transcription
 
@@ -41,6 +41,7 @@ class RaceNLP:
     bounds: dict
     offsets: list
     nights: list
+    deadline: bool = False
 
 
 def ramp_lengths_m(ctx: RaceContext) -> tuple[float, float]:
@@ -125,7 +126,7 @@ def _phase_bounds(ctx, transcription, phase, index, count, guess: PhaseGuess, re
     # Clock: an offset (the guessed departure) plus a scaled variable, so its raw value is O(1).
     offset = float(guess.values["time"][0])
     opening = clock.departure_s(phase.day) if phase.day == clock.first_day else clock.open_s(phase.day)
-    close = clock.close_s(phase.day)
+    close = ctx.closing_s(phase.day)
     time_low, time_high = np.full(n, opening), np.full(n, close if math.isfinite(close) else np.inf)
     if index == 0:
         time_low[0] = time_high[0] = clock.departure_s(phase.day)
@@ -158,11 +159,18 @@ def build_race_nlp(
     """
     program = Program()
     night_vars = {}
-    for day in sorted(nights):
+    for day in sorted(k for k in nights if k != DEADLINE):
         ctx.charges.night(day, nights[day])
         low, high = ctx.charges.night_range(day)
         night_vars[day] = program.variable(f"night_{day}", 1, POSITION_SCALE_M, low, high, nights[day])
-    where = lambda event: night_vars[event.day] if event.kind == "night" else position(ctx, event, {})
+    if DEADLINE in nights:
+        night_vars[DEADLINE] = program.variable("deadline", 1, POSITION_SCALE_M, 0.0, ctx.length_m, nights[DEADLINE])
+
+    def where(event):
+        if event.kind in ("night", "deadline"):
+            return night_vars[event.day if event.kind == "night" else DEADLINE]
+        return position(ctx, event, {})
+
     with_heading = not ctx.model.calm
     ramps = ramp_lengths_m(ctx)
     ends: list[PhaseEnds] = []
@@ -196,18 +204,20 @@ def build_race_nlp(
     # freedom to burn energy where energy is plentiful), plus the spill's price.
     length = ctx.length_m
     overlap = sum((end.overlap for end in ends), ca.DM.zeros(1, 1))
+    # a race to the finish: its arrival; a race for distance: how far it gets
+    goal = (ends[-1].t1 - ends[0].t0) / scales.time_s if ctx.end_s is None else -ends_at[-1] / length
     objective = (
-        (ends[-1].t1 - ends[0].t0) / scales.time_s
+        goal
         + OVERLAP_PENALTY * overlap / (scales.typical_force_n**2 * length)
         + SPILL_PRICE * spilled / (scales.typical_force_n * length)
     )
     nlp, bounds = program.nlp(objective)
-    return RaceNLP(program, nlp, bounds, offsets, sorted(nights))
+    return RaceNLP(program, nlp, bounds, offsets, sorted(k for k in nights if k != DEADLINE), DEADLINE in nights)
 
 
 def pack_guess(problem: RaceNLP, guesses, nights: dict) -> np.ndarray:
     """The raw first-guess vector of a race NLP."""
-    values = {f"night_{day}": s for day, s in nights.items()}
+    values = {("deadline" if day == DEADLINE else f"night_{day}"): s for day, s in nights.items()}
     for index, (guess, offset) in enumerate(zip(guesses, problem.offsets)):
         for name, array in guess.values.items():
             values[f"{name}_{index}"] = array - offset if name == "time" else array
@@ -218,6 +228,8 @@ def solved_phases(ctx: RaceContext, problem: RaceNLP, phases, raw, transcription
     """Day ends [m], node distances [m] and physical values of each phase from a solution."""
     values = problem.program.unpack(raw)
     nights = {day: float(values[f"night_{day}"][0]) for day in problem.nights}
+    if problem.deadline:
+        nights[DEADLINE] = float(values["deadline"][0])
     nodes, phase_values = [], []
     for index, (phase, offset) in enumerate(zip(phases, problem.offsets)):
         s0, s1 = position(ctx, phase.start, nights), position(ctx, phase.end, nights)

@@ -8,6 +8,9 @@ end, where the clock says).  A *link* is what happens at an event between two ph
                     ``t+ = t- + minutes``, ``E+ = E- + Q_stop(t-)``.
 ``night``           the end of a day at a distance ``s_d`` that is a decision variable:
                     ``t- = close_d``, ``t+ = open_{d+1}``, ``E+ = E- + Q_night_d(s_d)``.
+``deadline``        the end of a race for distance, where the clock reaches ``race.end``
+                    (or the day's close before it): its distance is a decision variable,
+                    the objective; the car need not be at rest there.
 ``night_at_stop``   the day ends at a control stop reached during its last ``minutes``:
                     ``close_d - minutes <= t- <= close_d``; the remaining minutes are
                     served the next morning, ``t+ = open_{d+1} + (t- + minutes - close_d)``,
@@ -48,6 +51,8 @@ CHARGE_TABLE_MARGIN_S = 3600.0
 #: Shortest driving phase next to a movable day end [m]; a day end pressed to it changes
 #: the ordering of events.
 MIN_PHASE_M = 500.0
+#: The key of a distance race's end among the movable ends (the days' ends are keyed by day).
+DEADLINE = "deadline"
 #: Over the last END_ZONE_M of a phase that ends at rest at an event the step is at most
 #: END_STEP_M: without regeneration the optimum coasts to the stop over a kilometre or
 #: two, and the trapezoidal rule with interval-constant forces needs short intervals there [m].
@@ -136,7 +141,7 @@ class Event:
 
     Attributes
     ----------
-    kind : "stop", "night" or "night_at_stop" (and "start", "finish" at the ends)
+    kind : "stop", "night" or "night_at_stop" (and "start", and "finish" or "deadline" at the ends)
     day : calendar day whose driving the event ends or interrupts [-]
     stop : index of the control stop (stop and night_at_stop), else None
     """
@@ -377,6 +382,7 @@ class RaceContext:
     final_speed : fixed finish speed [m s^-1], None (free) or "initial"
     min_speed_mps : least speed while driving, away from the ramps at the events [m s^-1]
     horizon_s : how far the sun's tables reach [s]
+    end_s : the deadline of a race for distance [s], None for a race to the finish
     options : the driver's :class:`planner.ocp.drive.SolveOptions`
     """
 
@@ -396,6 +402,7 @@ class RaceContext:
     final_speed: float | str | None
     min_speed_mps: float
     horizon_s: float
+    end_s: float | None = None
     options: object = None
     _splines: RouteSplines | None = field(default=None, repr=False)
 
@@ -440,6 +447,7 @@ class RaceContext:
             final_speed=final,
             min_speed_mps=float(scenario.race.min_speed_kph) / 3.6,
             horizon_s=horizon_s,
+            end_s=None if scenario.race.objective != "distance" else (scenario.race.end - scenario.race.start).total_seconds(),
         )
 
     @property
@@ -449,8 +457,13 @@ class RaceContext:
 
     @property
     def has_events(self) -> bool:
-        """True for a race in days or with control stops (more than one phase)."""
-        return self.clock.window_s is not None or bool(self.stops)
+        """True for a race in days, with control stops, or for distance (a movable end)."""
+        return self.clock.window_s is not None or bool(self.stops) or self.end_s is not None
+
+    def closing_s(self, day: int) -> float:
+        """When driving ends on calendar day ``day``: its window's close, or the deadline before it [s]."""
+        close = self.clock.close_s(day)
+        return close if self.end_s is None else min(close, self.end_s)
 
     @property
     def splines(self) -> RouteSplines:
@@ -499,8 +512,8 @@ class Phase:
 
     @property
     def movable(self) -> bool:
-        """True when an end of the phase is a day's end, a decision variable."""
-        return "night" in (self.start.kind, self.end.kind)
+        """True when an end of the phase is a day's end or a deadline, a decision variable."""
+        return "night" in (self.start.kind, self.end.kind) or self.end.kind == "deadline"
 
 
 def position(ctx: RaceContext, event: Event, nights: dict) -> float:
@@ -509,6 +522,8 @@ def position(ctx: RaceContext, event: Event, nights: dict) -> float:
         return 0.0
     if event.kind == "finish":
         return ctx.length_m
+    if event.kind == "deadline":
+        return float(nights[DEADLINE])
     if event.kind == "night":
         return float(nights[event.day])
     return ctx.stops[event.stop].distance_m
@@ -524,10 +539,10 @@ def phase_mesh(ctx: RaceContext, start: Event, end: Event, length_m: float, s0: 
     energy; a one-stretch race leaves that to the refinement, as its tests were measured).
     """
     breaks, refine = [], [0.0]
-    if "night" not in (start.kind, end.kind):
+    if "night" not in (start.kind, end.kind) and end.kind != "deadline":
         breaks = [c - s0 for c in ctx.route.speed_limit_changes() if s0 < c < s0 + length_m]
         refine += breaks
-    if end.kind != "finish":
+    if end.kind not in ("finish", "deadline"):
         fine = min(END_STEP_M, ctx.step_m)
         breaks = breaks + list(length_m - np.arange(fine, min(END_ZONE_M, length_m), fine))
     if end.kind != "finish" or (ctx.has_events and not isinstance(ctx.final_speed, float)):
@@ -540,11 +555,11 @@ def phases_of(ctx: RaceContext, ordering, nights: dict) -> list[Phase]:
     day = ctx.clock.first_day
     events = [Event("start", day)] + list(ordering)
     last_day = day + sum(1 for e in ordering if e.kind != "stop")
-    events.append(Event("finish", last_day))
+    events.append(Event("finish" if ctx.end_s is None else "deadline", last_day))
     phases = []
     for a, b in zip(events[:-1], events[1:]):
         s0, s1 = position(ctx, a, nights), position(ctx, b, nights)
-        movable = "night" in (a.kind, b.kind)
+        movable = "night" in (a.kind, b.kind) or b.kind == "deadline"
         nodes = phase_mesh(ctx, a, b, max(s1 - s0, MIN_PHASE_M) if movable else s1 - s0, s0)
         phases.append(Phase(a, b, day, nodes / nodes[-1]))
         if b.kind in ("night", "night_at_stop"):

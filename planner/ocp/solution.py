@@ -250,10 +250,10 @@ def summaries(ctx: RaceContext, phases, plans) -> tuple[list, list]:
         drawn = sum(float(plans[i].energy_j[0] - plans[i].energy_j[-1]) + _solar_energy_j(plans[i]) for i in members)
         stop_charge = sum(float(plans[i + 1].energy_j[0] - plans[i].energy_j[-1]) for i in members[:-1])
         overnight = available = 0.0
-        if end_event.kind != "finish":
+        if end_event.kind not in ("finish", "deadline"):
             overnight = float(plans[last + 1].energy_j[0] - plans[last].energy_j[-1])
             available = float(link_charge(ctx, end_event, float(plans[last].time_s[-1]), float(plans[last].distance_m[-1])))
-        where = {"finish": "finish", "night": "roadside"}.get(end_event.kind)
+        where = {"finish": "finish", "deadline": "deadline", "night": "roadside"}.get(end_event.kind)
         if where is None:
             where = ctx.stops[end_event.stop].name
         start_s, end_s = float(plans[first].time_s[0]), float(plans[last].time_s[-1])
