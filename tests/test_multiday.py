@@ -466,3 +466,22 @@ def test_world_solar_challenge_by_hermite_simpson():
     assert summary["resimulation"]["resimulation_time_error"] <= 1e-3
     assert summary["resimulation"]["resimulation_energy_error"] <= 1e-3
     assert len(summary["stops"]) == 9
+
+
+def test_the_first_cruise_meets_the_wind_as_the_car_heads():
+    # The first cruise of a race in days took the wind as if the car drove north: on the
+    # southbound WSC a wind from the south (a headwind) made it choose a faster cruise
+    # than a tailwind would, an ordering of stops no plan could keep, and IPOPT found none.
+    latitude = np.linspace(-12.0, -15.0, 61)
+    route = Route.from_arrays(None, np.full(61, 100.0), latitude_deg=latitude, longitude_deg=np.full(61, 131.0), name="south")
+    speeds = {}
+    for wind_from in (0.0, 180.0):
+        scenario = scenario_from_dict(with_required_keys({
+            "route": {"builtin": "flat_track", "step_m": 2000.0},
+            "battery": {"capacity_wh": 2000.0, "initial_soc": 1.0},
+            "solar": {"model": "constant", "power_w": SUN_W},
+            "environment": {"wind_speed_mps": 8.0, "wind_from_deg": wind_from},
+            "race": {"start": START, "driving_window": WINDOW},
+        }))
+        speeds[wind_from] = first_cruise(scenario, route, solar_model=the_sun()).speed_mps
+    assert speeds[180.0] < speeds[0.0], f"headwind cruise {speeds[180.0]:.2f} m/s, tailwind {speeds[0.0]:.2f} m/s"

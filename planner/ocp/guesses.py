@@ -296,11 +296,14 @@ class _CruiseTrack:
         middle = 0.5 * (grid[1:] + grid[:-1])
         speed = np.maximum(np.minimum(cruise_mps, ctx.speed_limits(middle)), CREEP_SPEED)
         grade = physics.climb_angle(route.mean_grade_between(grid[:-1], grid[1:]))
-        force = model.resisting_force(speed, grade, middle)
+        ds = np.diff(grid)
+        # the wind as the car meets it: its heading, and the cruise's clock without stops
+        heading = route.heading_at(middle) if route.has_coordinates else None
+        clock = np.cumsum(ds / speed) - 0.5 * ds / speed
+        force = model.resisting_force(speed, grade, middle, clock, heading)
         car = model.car
         drive = np.maximum(force, 0.0)
         regen = np.minimum(np.maximum(-force, 0.0), car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
-        ds = np.diff(grid)
         self.grid = grid
         self.speed = speed
         self.time = np.r_[0.0, np.cumsum(ds / speed)]
