@@ -485,3 +485,24 @@ def test_the_first_cruise_meets_the_wind_as_the_car_heads():
         }))
         speeds[wind_from] = first_cruise(scenario, route, solar_model=the_sun()).speed_mps
     assert speeds[180.0] < speeds[0.0], f"headwind cruise {speeds[180.0]:.2f} m/s, tailwind {speeds[0.0]:.2f} m/s"
+
+
+def test_a_speed_capped_race_in_days_with_sun_to_spare_spills_it_and_passes_its_check():
+    # The WSC capped at 60 km/h failed after 173 s, 10.4 % off in energy: the first
+    # multi-day solver's battery rows were equalities (a full battery had to burn the
+    # surplus by driving against the brakes) and it re-simulated without the ceiling.
+    scenario = scenario_from_dict(with_required_keys({
+        "route": {"builtin": "flat_track", "step_m": 2000.0},
+        "battery": {"capacity_wh": 800.0, "initial_soc": 1.0},
+        "solar": {"model": "constant", "power_w": 1500.0},
+        "race": {"start": START, "driving_window": WINDOW, "max_speed_kph": 50.0},
+    }))
+    route = flat_route(500_000.0)
+    plan = solve(scenario, route, SolveOptions(), solar_model=the_sun())
+    summary = plan.summary()
+    assert len(summary["days"]) == 2
+    assert np.max(plan.soc) <= 1.0 + 1e-9 and plan.final_soc > 0.9, "the sun keeps the battery full"
+    cruise = plan.speed_mps[(plan.distance_m > 20_000.0) & (plan.distance_m < 200_000.0)]
+    assert np.min(cruise) >= 50.0 / 3.6 - 1e-4, "at the cap all along: energy is not what limits it"
+    time_error, energy_error = reintegrated_deviation(plan, scenario, route)
+    assert time_error <= 1e-3 and energy_error <= 1e-3
