@@ -3,7 +3,7 @@
 
 Run by hand from the repository root::
 
-    python benchmarks/robustness.py [--cases 500] [--seed 1] [--workers 2] [--only INDEX] [--log FILE]
+    python benchmarks/robustness.py [--cases 500] [--first 0] [--seed 1] [--workers 2] [--only INDEX] [--log FILE]
         [--kind any|one-stretch|multi-day]
 
 The corpus holds races of one stretch and races in days (:func:`corpus_case`: about
@@ -674,6 +674,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; exit code 0 when every target is met."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", type=int, default=500)
+    parser.add_argument("--first", type=int, default=0, help="the index of the first case (a run in parts)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--min-km", type=float, default=5.0)
@@ -700,7 +701,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if outcome.kind in ("solved", "infeasible") else 1
 
     jobs = [(args.seed, index, args.min_km, args.max_km, True, not args.no_classify, args.kind)
-            for index in range(args.cases)]
+            for index in range(args.first, args.first + args.cases)]
     clock = time.perf_counter()
     outcomes = []
     # spawn: every worker starts a fresh interpreter, sharing no CasADi state with this one
