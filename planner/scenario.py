@@ -127,6 +127,8 @@ class Car:
     max_regen_force_n: float = 0.0
     max_brake_force_n: float = 3000.0
     aux_power_w: float = 0.0
+    # with [motor]: the motor's efficiencies at 60 km/h and 40 N, for first guesses only
+    # (the plan itself uses the loss model)
     # c_D(beta)/c_D(0) table: yaw angles [deg] and factors [-]; empty = no yaw effect
     yaw_table_deg: list[float] = field(default_factory=list)
     yaw_table_factor: list[float] = field(default_factory=list)
@@ -146,6 +148,17 @@ class Battery:
     min_soc: float = 0.0
     max_soc: float = 1.0
     final_soc: float = 0.0
+    # losses (optional): open-circuit voltage [V] (a number or [[soc, V], ...]) and the
+    # pack's internal resistance [Ohm]; terminal power limits [W]
+    open_circuit_voltage_v: float | list | None = None
+    internal_resistance_ohm: float = 0.0
+    max_discharge_power_w: float = math.inf
+    max_charge_power_w: float = math.inf
+
+    @property
+    def has_resistance(self) -> bool:
+        """True when the pack has an internal resistance (chemical and terminal power differ)."""
+        return self.internal_resistance_ohm > 0.0
 
     @property
     def capacity_j(self) -> float:
@@ -169,6 +182,26 @@ class Solar:
     array_efficiency: float = 0.24    # array and MPPT, irradiance -> bus [-]
     array_tilt_deg: float = 0.0       # tilt of the array from horizontal while driving [deg]
     file: Path | None = None          # table: forecast CSV
+    # array temperature (optional): relative change of array_efficiency per K above 25 degC
+    temperature_coefficient_per_k: float | None = None
+    cell_temperature_model: str = "faiman"
+    u0_w_per_m2k: float = 25.0        # Faiman's constant heat-loss coefficient [W m^-2 K^-1]
+    u1_w_s_per_m3k: float = 6.84      # Faiman's wind coefficient [W m^-2 K^-1 per m s^-1]
+
+
+@dataclass
+class Motor:
+    """Motor and controller losses at the wheel, ``P_loss = c0 + c1 V + c2 V^2 + k F^2``."""
+
+    model: str = "losses"
+    constant_loss_w: float = 0.0          # c0 [W], while the car moves
+    speed_loss_w_s_per_m: float = 0.0     # c1 [W per m s^-1]
+    speed2_loss_w_s2_per_m2: float = 0.0  # c2 [W per (m s^-1)^2]
+    force2_loss_w_per_n2: float = 0.0     # k [W N^-2]
+
+
+#: Air temperature for the cells when environment.air_temperature_k is not given [K].
+DEFAULT_AIR_TEMPERATURE_K = 298.15
 
 
 @dataclass
@@ -232,6 +265,7 @@ class Scenario:
     environment: Environment = field(default_factory=Environment)
     race: Race = field(default_factory=Race)
     solver: SolverOptions = field(default_factory=SolverOptions)
+    motor: Motor | None = None                # motor losses; None = car's efficiencies
     source: Path | None = None                # the TOML file this came from
     given: frozenset[str] = frozenset()       # dotted keys stated in the file or overrides
 
@@ -335,6 +369,18 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "min_soc": _Key("number", _FRACTION),
         "max_soc": _Key("number", _FRACTION),
         "final_soc": _Key("number", _FRACTION),
+        "open_circuit_voltage_v": _Key("voltage", _Interval(0.0, 1e5, False, True), unit="V"),
+        "internal_resistance_ohm": _Key("number", _Interval(0.0, 100.0, True, True), unit="Ohm"),
+        "max_discharge_power_w": _Key("number", _Interval(0.0, 1e8, False, True), unit="W"),
+        "max_charge_power_w": _Key("number", _Interval(0.0, 1e8, False, True), unit="W"),
+    },
+    "motor": {
+        "model": _Key("choice", choices=("losses", "map")),
+        "file": _Key("path"),
+        "constant_loss_w": _Key("number", _Interval(0.0, 1e5, True, True), unit="W"),
+        "speed_loss_w_s_per_m": _Key("number", _Interval(0.0, 1e4, True, True), unit="W s/m"),
+        "speed2_loss_w_s2_per_m2": _Key("number", _Interval(0.0, 1e3, True, True), unit="W s^2/m^2"),
+        "force2_loss_w_per_n2": _Key("number", _Interval(0.0, 1.0, True, True), unit="W/N^2"),
     },
     "solar": {
         "model": _Key("choice", choices=_SOLAR_MODELS),
@@ -343,6 +389,10 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "array_efficiency": _Key("number", _EFFICIENCY),
         "array_tilt_deg": _Key("number", _TILT, unit="deg"),
         "file": _Key("path"),
+        "temperature_coefficient_per_k": _Key("number", _Interval(-0.05, 0.05, True, True), unit="1/K"),
+        "cell_temperature_model": _Key("choice", choices=("faiman",)),
+        "u0_w_per_m2k": _Key("number", _Interval(0.0, 1000.0, False, True), unit="W/m^2/K"),
+        "u1_w_s_per_m3k": _Key("number", _Interval(0.0, 1000.0, True, True), unit="W s/m^3/K"),
     },
     "environment": {
         "air_density_kg_m3": _Key("number", _POSITIVE, unit="kg/m^3"),
@@ -396,10 +446,12 @@ _SOLAR_NEEDS: dict[str, tuple[str, ...]] = {
     "clear-sky": ("array_area_m2", "array_efficiency"),
     "table": ("file", "array_area_m2", "array_efficiency"),
 }
+#: The array-temperature keys: they need the irradiance, which a constant power lacks.
+_TEMPERATURE_KEYS = ("temperature_coefficient_per_k", "cell_temperature_model", "u0_w_per_m2k", "u1_w_s_per_m3k")
 _SOLAR_TAKES: dict[str, tuple[str, ...]] = {
     "constant": (),
-    "clear-sky": ("array_tilt_deg",),
-    "table": (),
+    "clear-sky": ("array_tilt_deg",) + _TEMPERATURE_KEYS,
+    "table": _TEMPERATURE_KEYS,
 }
 _SOLAR_KEY_MEANING: dict[str, str] = {
     "power_w": "the array's power into the battery bus, in W",
@@ -735,6 +787,27 @@ def _read_yaw_table(reader: _Reader, key: str, value: Any) -> tuple[list[float],
     return angles, factors
 
 
+def _read_voltage(reader: _Reader, key: str, value: Any, spec: _Key) -> float | list:
+    """An open-circuit voltage: a number [V], or a table ``[[soc, volts], ...]``."""
+    if not isinstance(value, (list, tuple)):
+        return _read_number(reader, key, value, spec.interval, spec.unit)
+    if len(value) < 2:
+        reader.fail(f"{reader.name(key, value)} has fewer than two [soc, volts] rows; give at least two, or one number")
+    rows = []
+    for i, pair in enumerate(value):
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+            reader.fail(f"{reader.name(f'{key}[{i}]', pair)} is not a [soc, volts] pair")
+        soc = _read_number(reader, f"{key}[{i}][0]", pair[0], _FRACTION)
+        volts = _read_number(reader, f"{key}[{i}][1]", pair[1], spec.interval, spec.unit)
+        if rows and soc <= rows[-1][0]:
+            reader.fail(
+                f"{reader.name(f'{key}[{i}][0]', pair[0])} is not above the previous state of charge "
+                f"{_number_text(rows[-1][0])}; the states of charge must increase"
+            )
+        rows.append([soc, volts])
+    return rows
+
+
 def _read_value(reader: _Reader, key: str, value: Any, spec: _Key) -> Any:
     """Check one raw value against its key's spec and return it converted."""
     kind = spec.kind
@@ -760,6 +833,8 @@ def _read_value(reader: _Reader, key: str, value: Any, spec: _Key) -> Any:
         return _read_stops(reader, key, value)
     if kind == "yaw_table":
         return _read_yaw_table(reader, key, value)
+    if kind == "voltage":
+        return _read_voltage(reader, key, value, spec)
     raise AssertionError(f"no reader for kind {kind!r}")  # a schema bug, not bad input
 
 
@@ -950,8 +1025,62 @@ def _build_solar(reader: _Reader, values: dict[str, Any]) -> Solar:
     return Solar(**values)
 
 
-def _build_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, Any]) -> Environment:
+def _build_motor(reader: _Reader, raw: dict[str, dict], values: dict[str, Any], present: bool) -> Motor | None:
+    """The motor's loss model, or None without [motor]; with it the car's efficiencies do not apply."""
+    if not present:
+        return None
+    if "model" not in values:
+        reader.fail('[motor] is given without motor.model; give model = "losses" (with its loss coefficients)')
+    if values["model"] == "map":
+        reader.fail(
+            f'{reader.name("motor.model", raw["motor"]["model"])} is not supported yet; '
+            'give model = "losses" with the loss coefficients a fit of the map gives'
+        )
+    if "file" in values:
+        reader.fail(f'{reader.name("motor.file", raw["motor"]["file"])} applies only to model = "map"; remove it')
+    for key in ("drive_efficiency", "regen_efficiency"):
+        if key in raw["car"]:
+            reader.fail(
+                f"{reader.name(f'car.{key}', raw['car'][key])} does not apply with [motor], "
+                "whose loss model gives the motor's efficiency; remove it"
+            )
+    return Motor(**values)
+
+
+def _nominal_efficiencies(car_values: dict[str, Any], motor: Motor) -> None:
+    """The loss model's efficiencies at 60 km/h and 40 N, as the car's, for first guesses only."""
+    from .losses import motor_efficiency
+
+    coefficients = (motor.constant_loss_w, motor.speed_loss_w_s_per_m, motor.speed2_loss_w_s2_per_m2, motor.force2_loss_w_per_n2)
+    speed, force = 60.0 / 3.6, 40.0
+    car_values["drive_efficiency"] = max(float(motor_efficiency(speed, force, *coefficients)), 0.05)
+    regen_on = car_values.get("max_regen_force_n", 0.0) > 0.0
+    car_values["regen_efficiency"] = max(float(motor_efficiency(speed, -force, *coefficients)), 0.05) if regen_on else 0.0
+
+
+def _check_losses(reader: _Reader, raw: dict[str, dict], battery: Battery, solar: Solar) -> None:
+    """Loss keys that need one another."""
+    given = raw["battery"]
+    for key, other in (("internal_resistance_ohm", "open_circuit_voltage_v"), ("open_circuit_voltage_v", "internal_resistance_ohm")):
+        if key in given and other not in given:
+            reader.fail(
+                f"{reader.name(f'battery.{key}', given[key])} needs battery.{other} as well, which is not given; "
+                "the pack's losses are R I^2 with I from V_oc"
+            )
+    if solar.temperature_coefficient_per_k is None:
+        for key in ("cell_temperature_model", "u0_w_per_m2k", "u1_w_s_per_m3k"):
+            if key in raw["solar"]:
+                reader.fail(
+                    f"{reader.name(f'solar.{key}', raw['solar'][key])} applies only with "
+                    "solar.temperature_coefficient_per_k, which is not given; give it or remove this key"
+                )
+
+
+def _build_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, Any], cells: bool = False) -> Environment:
     gas = [key for key in ("air_pressure_pa", "air_temperature_k") if key in values]
+    if cells and gas == ["air_temperature_k"]:
+        # the air's temperature for the array's cells alone; the density stays as given
+        return Environment(**values)
     if gas and "air_density_kg_m3" in values:
         reader.fail(
             f"{reader.name('environment.air_density_kg_m3', raw['air_density_kg_m3'])} and "
@@ -1082,13 +1211,16 @@ def _solar_keys(solar_model: str, solar_values: dict[str, Any]) -> tuple[tuple[s
     if solar_model == "table" and "file" in solar_values:
         header = _table_header(solar_values["file"])
         if "power_w" in header and "irradiance_w_m2" not in header:
-            needs = ("file",)
+            needs, takes = ("file",), ()
     return needs, takes
 
 
 def _check_required(reader: _Reader, given: set[str], solar_model: str | None, solar_values: dict[str, Any]) -> None:
     """Every required key, and every key the chosen sun model needs, must be stated."""
     missing = [(key, meaning) for key, meaning in _REQUIRED.items() if key not in given]
+    if any(key.startswith("motor.") for key in given):
+        # the loss model gives the motor's efficiency
+        missing = [(key, meaning) for key, meaning in missing if key != "car.drive_efficiency"]
     if solar_model in _SOLAR_NEEDS:
         missing += [
             (f"solar.{key}", _SOLAR_KEY_MEANING[key])
@@ -1154,14 +1286,24 @@ def _build(data: Any, reader: _Reader, overrides: list[str] | dict | None) -> Sc
     raw = {section: sections.get(section, {}) for section in _SCHEMA}
     given = _given_keys(sections)
     _build_route(reader, values["route"])
+    motor = _build_motor(reader, raw, values["motor"], "motor" in sections)
     _check_required(reader, given, values["solar"].get("model"), values["solar"])
     _check_applicable(reader, raw, values["solar"]["model"], values["solar"])
+    car_values = dict(values["car"])
+    if motor is not None:
+        _nominal_efficiencies(car_values, motor)
+    battery = _build_battery(reader, raw["battery"], values["battery"])
+    solar = _build_solar(reader, values["solar"])
+    _check_losses(reader, raw, battery, solar)
     scenario = Scenario(
         route=_build_route(reader, values["route"]),
-        car=_build_car(reader, raw["car"], values["car"]),
-        battery=_build_battery(reader, raw["battery"], values["battery"]),
-        solar=_build_solar(reader, values["solar"]),
-        environment=_build_environment(reader, raw["environment"], values["environment"]),
+        car=_build_car(reader, raw["car"], car_values),
+        battery=battery,
+        solar=solar,
+        environment=_build_environment(
+            reader, raw["environment"], values["environment"], cells=solar.temperature_coefficient_per_k is not None
+        ),
+        motor=motor,
         race=_build_race(reader, raw["race"], values["race"]),
         solver=SolverOptions(**values["solver"]),
         given=frozenset(given),
@@ -1338,6 +1480,11 @@ def _describe_car(car: Car, mark: _Marks) -> list[str]:
                 lines[index] = lines[index][: -len(" (default)")] + f" (default; {note})"
             else:
                 lines[index] += f" ({note})"
+    if "motor.model" in mark.given:
+        for index, key in ((6, "drive_efficiency"), (7, "regen_efficiency")):
+            if getattr(car, key) > 0:
+                lines[index] = (f"car.{key} = {_number_text(getattr(car, key))} (the loss model's at 60 km/h "
+                                "and 40 N, for first guesses only)")
     if car.yaw_table_deg:
         table = zip(car.yaw_table_deg, car.yaw_table_factor)
         pairs = ", ".join(f"{_number_text(a)} deg: {_number_text(f)}" for a, f in table)
@@ -1370,6 +1517,63 @@ def _describe_solar(solar: Solar, mark: _Marks) -> list[str]:
         return [f"solar: table {solar.file}, {array}"]
     tilt = f"tilt {_quantity(solar.array_tilt_deg, 'deg')}{mark('solar.array_tilt_deg')}"
     return [f"solar: clear-sky, {array}, {tilt}"]
+
+
+def _describe_losses(scenario: Scenario, mark: _Marks) -> list[str]:
+    """The loss model as understood: the motor's efficiency and the pack's loss at a few
+    points, the array's temperature model."""
+    from . import losses
+
+    lines = []
+    motor = scenario.motor
+    if motor is not None:
+        c = (motor.constant_loss_w, motor.speed_loss_w_s_per_m, motor.speed2_loss_w_s2_per_m2, motor.force2_loss_w_per_n2)
+        lines.append(
+            f"motor: losses {_number_text(c[0])} W + {_number_text(c[1])} W s/m V + {_number_text(c[2])} W s^2/m^2 V^2 "
+            f"+ {_number_text(c[3])} W/N^2 F^2 while moving"
+        )
+        points = []
+        for kph, force in ((60.0, 20.0), (80.0, 60.0)):
+            eta = float(losses.motor_efficiency(kph / 3.6, force, *c))
+            points.append(f"{eta * 100:.2f} % at {_number_text(kph)} km/h and {_number_text(force)} N")
+        lines.append("motor: efficiency " + ", ".join(points))
+    battery = scenario.battery
+    if battery.has_resistance:
+        table = battery.open_circuit_voltage_v
+        if isinstance(table, list):
+            volts = losses.OpenCircuitVoltage([r[0] for r in table], [r[1] for r in table])
+            shown = ", ".join(f"{_number_text(a)}: {_number_text(b)} V" for a, b in table)
+            ocv = f"open-circuit voltage over SOC {shown}"
+        else:
+            volts = losses.OpenCircuitVoltage(float(table))
+            ocv = f"open-circuit voltage {_quantity(float(table), 'V')}"
+        soc = battery.initial_soc
+        v_oc = float(volts(soc))
+        r = battery.internal_resistance_ohm
+        loss = ", ".join(
+            f"{float(losses.battery_loss(p, v_oc, r)):.4g} W at {_number_text(p / 1000)} kW"
+            for p in (1000.0, 3000.0)
+        )
+        limit = float(losses.battery_power_limit(v_oc, r))
+        lines.append(f"battery: {ocv}, internal resistance {_quantity(r, 'Ohm')}")
+        lines.append(
+            f"battery: loss {loss} (at SOC {_number_text(soc)}, V_oc {v_oc:.4g} V); "
+            f"largest terminal power V_oc^2/4R {limit:.4g} W"
+        )
+    for key, word in (("max_discharge_power_w", "discharge"), ("max_charge_power_w", "charge")):
+        if f"battery.{key}" in mark.given:
+            lines.append(f"battery.{key} = {_quantity(getattr(battery, key), 'W')} (at the terminals, {word})")
+    solar = scenario.solar
+    if solar.temperature_coefficient_per_k is not None:
+        air = scenario.environment.air_temperature_k
+        air_text = _quantity(DEFAULT_AIR_TEMPERATURE_K if air is None else air, "K") + mark("environment.air_temperature_k")
+        lines.append(
+            f"solar: temperature coefficient {_number_text(solar.temperature_coefficient_per_k)} 1/K above 25 degC, "
+            f"cells by {solar.cell_temperature_model}{mark('solar.cell_temperature_model')} "
+            f"(u0 {_number_text(solar.u0_w_per_m2k)} W/m^2/K{mark('solar.u0_w_per_m2k')}, "
+            f"u1 {_number_text(solar.u1_w_s_per_m3k)} W s/m^3/K{mark('solar.u1_w_s_per_m3k')}), air {air_text}"
+        )
+    return lines
 
 
 def _describe_environment(environment: Environment, mark: _Marks) -> list[str]:
@@ -1445,6 +1649,7 @@ def describe_scenario(scenario: Scenario) -> list[str]:
     lines += _describe_car(scenario.car, mark)
     lines += _describe_battery(scenario.battery, mark)
     lines += _describe_solar(scenario.solar, mark)
+    lines += _describe_losses(scenario, mark)
     lines += _describe_environment(scenario.environment, mark)
     lines += _describe_race(scenario.race, mark)
     lines += _describe_solver(scenario.solver, mark)
