@@ -36,8 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import losses, mathops
 from . import physics
-from .scenario import Scenario
+from .scenario import DEFAULT_AIR_TEMPERATURE_K, Scenario
 
 KPH = 1.0 / 3.6
 #: Weight of the drive-times-braking-force penalty, per squared typical road load times
@@ -45,6 +46,14 @@ KPH = 1.0 / 3.6
 OVERLAP_PENALTY = 1e-1
 #: Lowest speed allowed away from a standing start [m s^-1]: the car never parks mid-stretch.
 CREEP_SPEED = 0.5
+#: Share of the pack's largest terminal power ``V_oc^2 / 4R`` a plan may ask for [-]: the
+#: NLP bounds the terminal power below it, so the square root of the chemical power stays
+#: real with room for the interior point's steps.
+BATTERY_LIMIT_MARGIN = 0.98
+#: Width of the smoothed floor on the regenerating motor's speed headroom ``V - k F`` [m s^-1]:
+#: the regenerated power ``F (V - k F)`` is never below 0, exactly 0 at ``F = 0``, and
+#: above the exact floor by ``F eps^2 / (4 (V - k F))`` away from it (1.25e-4 W at 100 N, 20 m/s).
+REGEN_HEADROOM_SMOOTHING = 1e-2
 
 
 @dataclass
@@ -78,6 +87,15 @@ class Stretch:
         return self.distance_m.size - 1
 
 
+def _at_least(x, low):
+    """``max(x, low)`` for numbers, arrays and CasADi values."""
+    if mathops.is_symbolic(x):
+        import casadi as ca
+
+        return ca.fmax(x, low)
+    return np.maximum(x, low)
+
+
 class VehicleModel:
     """The car, its air and its bus, as expressions valid on numpy arrays and CasADi symbols.
 
@@ -103,6 +121,50 @@ class VehicleModel:
             if car.yaw_table_deg
             else None
         )
+        # the car's losses (contract "Car losses"); each None/0 when absent
+        self.motor = getattr(scenario, "motor", None)
+        battery = scenario.battery
+        self.capacity_j = battery.capacity_j
+        self.resistance = getattr(battery, "internal_resistance_ohm", 0.0)
+        self.open_circuit_voltage = None
+        if self.resistance > 0.0:
+            table = battery.open_circuit_voltage_v
+            if isinstance(table, (list, tuple)):
+                self.open_circuit_voltage = losses.OpenCircuitVoltage([r[0] for r in table], [r[1] for r in table])
+            else:
+                self.open_circuit_voltage = losses.OpenCircuitVoltage(float(table))
+        self.max_discharge_power_w = getattr(battery, "max_discharge_power_w", np.inf)
+        self.max_charge_power_w = getattr(battery, "max_charge_power_w", np.inf)
+        solar = scenario.solar
+        self.temperature_coefficient = getattr(solar, "temperature_coefficient_per_k", None)
+        if self.temperature_coefficient is not None:
+            self.irradiance_per_power = 1.0 / (solar.array_area_m2 * solar.array_efficiency)
+            self.faiman = (solar.u0_w_per_m2k, solar.u1_w_s_per_m3k)
+            air = scenario.environment.air_temperature_k
+            self.air_temperature = DEFAULT_AIR_TEMPERATURE_K if air is None else air
+
+    # ---- which losses the car has ---------------------------------------------------
+    @property
+    def has_motor_losses(self) -> bool:
+        return self.motor is not None
+
+    @property
+    def has_resistance(self) -> bool:
+        return self.open_circuit_voltage is not None
+
+    @property
+    def has_array_temperature(self) -> bool:
+        return self.temperature_coefficient is not None
+
+    @property
+    def has_terminal_limits(self) -> bool:
+        """True when the terminal power is bounded (power limits or the pack's resistance)."""
+        return self.has_resistance or np.isfinite(self.max_discharge_power_w) or np.isfinite(self.max_charge_power_w)
+
+    @property
+    def has_losses(self) -> bool:
+        """True when any loss changes the battery bookkeeping from the constant efficiencies."""
+        return self.has_motor_losses or self.has_resistance or self.has_array_temperature
 
     @property
     def calm(self) -> bool:
@@ -162,8 +224,14 @@ class VehicleModel:
         resisting = self.resisting_force(speed, grade, distance, time, heading_deg)
         return physics.acceleration(self.effective_mass, drive - regen - brake, resisting, 0.0, 0.0)
 
-    def traction_energy_rate(self, drive, regen):
-        """Electrical energy per metre drawn for traction [J m^-1]."""
+    def traction_energy_rate(self, drive, regen, speed=None):
+        """Electrical energy per metre drawn for traction [J m^-1].
+
+        With the motor's loss model it is the traction power over the speed (at least
+        :data:`CREEP_SPEED`), which needs ``speed`` [m s^-1]; without it, ``speed`` is not used.
+        """
+        if self.has_motor_losses:
+            return self.traction_power(speed, drive, regen) / _at_least(speed, CREEP_SPEED)
         return physics.traction_energy_per_metre(
             drive,
             regen,
@@ -171,21 +239,112 @@ class VehicleModel:
             regen_efficiency=self.car.regen_efficiency,
         )
 
-    def bus_power(self, distance, time):
-        """Non-traction battery power P_aux - P_sun [W] (positive = discharge)."""
-        return self.car.aux_power_w - self.solar_model.power_w(distance, time)
+    def motor_loss_power(self, speed, drive, regen):
+        """Power the motor and controller lose [W]: ``c0 + c1 V + c2 V^2 + k F_d^2`` (all of
+        it from the battery) plus the copper losses ``k F_r^2`` while regenerating (from the
+        braking work); 0 without the loss model."""
+        if not self.has_motor_losses:
+            return 0.0 * speed
+        motor = self.motor
+        base = losses.motor_loss(speed, drive, motor.constant_loss_w, motor.speed_loss_w_s_per_m,
+                                 motor.speed2_loss_w_s2_per_m2, motor.force2_loss_w_per_n2)
+        return base + motor.force2_loss_w_per_n2 * regen * regen
 
-    def battery_power(self, speed, drive, regen, distance, time):
-        """Battery power [W], positive = discharge (INTERFACE.md bookkeeping)."""
-        return physics.battery_power(
-            drive,
-            regen,
-            speed,
-            drive_efficiency=self.car.drive_efficiency,
-            regen_efficiency=self.car.regen_efficiency,
-            aux_power=self.car.aux_power_w,
-            solar_power=self.solar_model.power_w(distance, time),
-        )
+    def traction_power(self, speed, drive, regen):
+        """Electrical power the motor draws from the bus [W] (negative = gives it back).
+
+        Without ``[motor]``: ``F_d V / eta_d - F_r V eta_r``.  With the loss model:
+        ``F_d V + P_loss(V, F_d)`` less the regenerated ``F_r (V - k F_r)``, floored
+        smoothly at 0 (:data:`REGEN_HEADROOM_SMOOTHING`).  ``c0 + c1 V + c2 V^2`` is drawn
+        whenever the car moves, driving, coasting or regenerating: the power is
+        continuous where drive turns into regeneration, and a light regenerating force
+        never earns back the controller's own draw.  Where ``F_r (V - k F_r)`` exceeds
+        ``c0 + c1 V + c2 V^2`` this is the contract's ``-(F_r V - P_loss)``.
+        """
+        car = self.car
+        if not self.has_motor_losses:
+            return drive * speed / car.drive_efficiency - regen * speed * car.regen_efficiency
+        motor = self.motor
+        k = motor.force2_loss_w_per_n2
+        drawn = losses.motor_drive_power(speed, drive, motor.constant_loss_w, motor.speed_loss_w_s_per_m,
+                                         motor.speed2_loss_w_s2_per_m2, k)
+        if car.max_regen_force_n <= 0.0:
+            return drawn
+        headroom = speed - k * regen
+        floored = 0.5 * (headroom + mathops.sqrt(headroom * headroom + REGEN_HEADROOM_SMOOTHING**2))
+        return drawn - regen * floored
+
+    def air_speed(self, speed, distance=0.0, time=0.0, heading_deg=None, wind=None):
+        """Speed of the air over the array [m s^-1] (the whole relative wind, smoothed at 0)."""
+        axial, lateral, _ = self.air(speed, distance, time, heading_deg, wind)
+        return losses.air_speed_over_array(axial, lateral)
+
+    def sun_power(self, distance, time, speed=None, heading_deg=None, wind=None):
+        """The array's power into the bus [W].
+
+        With a temperature coefficient the sun model's power is at 25 degC cells, scaled by
+        ``1 + gamma (T_cell - 25 degC)`` with Faiman's cell temperature from the irradiance
+        (power / (area x efficiency)), the air's temperature and the air speed over the
+        array at ``speed`` (still air when ``speed`` is None: parked).
+        """
+        power = self.solar_model.power_w(distance, time)
+        if not self.has_array_temperature:
+            return power
+        air = 0.0 if speed is None else self.air_speed(speed, distance, time, heading_deg, wind)
+        return self.temperature_corrected_sun(power, air)
+
+    def temperature_corrected_sun(self, reference_power, air_speed):
+        """The array's power [W] from its power at 25 degC cells [W] and the air speed [m s^-1]."""
+        if not self.has_array_temperature:
+            return reference_power
+        irradiance = reference_power * self.irradiance_per_power
+        u0, u1 = self.faiman
+        cell = losses.cell_temperature_faiman(irradiance, self.air_temperature, air_speed, u0, u1)
+        factor = losses.array_efficiency_at_temperature(1.0, self.temperature_coefficient, cell)
+        return reference_power * factor
+
+    def bus_power(self, distance, time, speed=None, heading_deg=None, wind=None):
+        """Non-traction battery power P_aux - P_sun [W] (positive = discharge); the array's
+        temperature (if modelled) at ``speed`` (None: parked, still air)."""
+        return self.car.aux_power_w - self.sun_power(distance, time, speed, heading_deg, wind)
+
+    def terminal_power(self, speed, drive, regen, distance, time, heading_deg=None, wind=None):
+        """Power at the battery's terminals [W], positive = discharge: traction + aux - sun."""
+        return self.traction_power(speed, drive, regen) + self.bus_power(distance, time, speed, heading_deg, wind)
+
+    def chemical_power(self, terminal, energy):
+        """Power the battery's chemistry gives for a terminal power [W] at energy ``energy`` [J]:
+        ``V_oc I`` with ``V_oc I - R I^2 = P`` (:func:`planner.losses.battery_chemical_power`);
+        the terminal power itself without internal resistance."""
+        if not self.has_resistance:
+            return terminal
+        voltage = self.open_circuit_voltage(energy / self.capacity_j)
+        return losses.battery_chemical_power(terminal, voltage, self.resistance)
+
+    def terminal_power_limit(self, energy):
+        """Largest terminal power a plan may ask for at ``energy`` [J]:
+        :data:`BATTERY_LIMIT_MARGIN` times ``V_oc^2 / 4R`` [W]."""
+        voltage = self.open_circuit_voltage(energy / self.capacity_j)
+        return BATTERY_LIMIT_MARGIN * losses.battery_power_limit(voltage, self.resistance)
+
+    def battery_power(self, speed, drive, regen, distance, time, energy=None, heading_deg=None):
+        """Battery power [W], positive = discharge (INTERFACE.md bookkeeping): the rate at
+        which the battery's (chemical) energy falls; with internal resistance it needs the
+        battery's ``energy`` [J] (its open-circuit voltage)."""
+        if not self.has_losses:
+            return physics.battery_power(
+                drive,
+                regen,
+                speed,
+                drive_efficiency=self.car.drive_efficiency,
+                regen_efficiency=self.car.regen_efficiency,
+                aux_power=self.car.aux_power_w,
+                solar_power=self.solar_model.power_w(distance, time),
+            )
+        terminal = self.terminal_power(speed, drive, regen, distance, time, heading_deg)
+        if self.has_resistance:
+            return self.chemical_power(terminal, energy)
+        return terminal
 
 
 @dataclass

@@ -23,6 +23,10 @@ import numpy as np
 
 from . import physics
 from .interpolate import monotone_cubic
+from .problem import BATTERY_LIMIT_MARGIN
+
+#: Passes of the fixed point between the battery's energy and its open-circuit voltage.
+RESISTANCE_PASSES = 4
 
 
 @dataclass
@@ -39,6 +43,10 @@ class Resimulation:
     battery_power_w : battery power, positive = discharge [W]
     throughput_j : integral of |battery power| dt, the scale of energy errors [J]
     node_index : index of each plan node in the sub-step arrays
+    battery_loss_j : heat in the pack's internal resistance, R I^2 integrated [J]
+    motor_loss_j : motor and controller losses integrated [J]
+    terminal_limit_excess : largest share by which the terminal power exceeds a limit of
+        the pack (discharge, charge, ``V_oc^2 / 4R``; infinite where no current gives it) [-]
     """
 
     distance_m: np.ndarray
@@ -49,6 +57,9 @@ class Resimulation:
     battery_power_w: np.ndarray
     throughput_j: float
     node_index: np.ndarray
+    battery_loss_j: float = 0.0
+    motor_loss_j: float = 0.0
+    terminal_limit_excess: float = 0.0
 
     @property
     def final_time_s(self) -> float:
@@ -158,16 +169,49 @@ def resimulate(
         taken = braking if share is None else braking * share
         regen = np.minimum(taken, regen_limit)
         drive = np.maximum(wheel, 0.0)
-        return wheel, model.battery_power(v[index], drive, regen, s[index], t[index])
+        if not model.has_losses:
+            return wheel, model.battery_power(v[index], drive, regen, s[index], t[index]), None
+        head = None if heading is None else heading[index]
+        terminal = np.asarray(model.terminal_power(v[index], drive, regen, s[index], t[index], head), dtype=float)
+        motor = np.asarray(model.motor_loss_power(v[index], drive, regen), dtype=float) * np.ones_like(terminal)
+        return wheel, terminal, motor
 
-    wheel_left, power_left = power_at(left, point_acceleration[left], share_left)
-    wheel_right, power_right = power_at(left + 1, point_acceleration[left + 1], share_right)
-    increments = 0.5 * (power_left + power_right) * dt
-    energy = initial_energy_j - np.concatenate([[0.0], np.cumsum(increments)])
-    if max_energy_j is not None:
-        # reflected at the ceiling: what would overfill the battery is not taken
-        overfill = np.maximum.accumulate(np.maximum(energy - max_energy_j, 0.0))
-        energy = energy - overfill
+    def accumulate(power_left, power_right):
+        increments = 0.5 * (power_left + power_right) * dt
+        energy = initial_energy_j - np.concatenate([[0.0], np.cumsum(increments)])
+        if max_energy_j is not None:
+            # reflected at the ceiling: what would overfill the battery is not taken
+            overfill = np.maximum.accumulate(np.maximum(energy - max_energy_j, 0.0))
+            energy = energy - overfill
+        return energy
+
+    wheel_left, power_left, motor_left = power_at(left, point_acceleration[left], share_left)
+    wheel_right, power_right, motor_right = power_at(left + 1, point_acceleration[left + 1], share_right)
+    battery_loss_j = motor_loss_j = 0.0
+    limit_excess = 0.0
+    if model.has_losses:
+        motor_loss_j = float(np.sum(0.5 * (motor_left + motor_right) * dt))
+        terminal_left, terminal_right = power_left, power_right
+        energy = accumulate(terminal_left, terminal_right)
+        if model.has_resistance:
+            # the open-circuit voltage follows the energy the chemical power leaves: a
+            # fixed point, a contraction by about R P / V_oc^2 per pass
+            for _ in range(RESISTANCE_PASSES):
+                power_left = np.asarray(model.chemical_power(terminal_left, energy[:-1]), dtype=float)
+                power_right = np.asarray(model.chemical_power(terminal_right, energy[1:]), dtype=float)
+                energy = accumulate(power_left, power_right)
+            battery_loss_j = float(np.sum(0.5 * ((power_left - terminal_left) + (power_right - terminal_right)) * dt))
+        terminal = np.r_[terminal_left, terminal_right[-1]]
+        # how far the terminal power goes beyond what the pack allows, as a share of it
+        shares = [np.max(terminal) / model.max_discharge_power_w, np.max(-terminal) / model.max_charge_power_w]
+        if model.has_resistance:
+            largest = np.asarray(model.terminal_power_limit(energy), dtype=float) / BATTERY_LIMIT_MARGIN
+            shares.append(float(np.max(terminal / largest)))
+            if not np.all(np.isfinite(power_left)) or not np.all(np.isfinite(power_right)):
+                shares.append(np.inf)
+        limit_excess = max(0.0, max(shares) - 1.0)
+    else:
+        energy = accumulate(power_left, power_right)
     throughput = float(np.sum(0.5 * (np.abs(power_left) + np.abs(power_right)) * dt))
     wheel = np.r_[wheel_left, wheel_right[-1]]
     power = np.r_[power_left, power_right[-1]]
@@ -180,4 +224,7 @@ def resimulate(
         battery_power_w=power,
         throughput_j=throughput,
         node_index=node_index,
+        battery_loss_j=battery_loss_j,
+        motor_loss_j=motor_loss_j,
+        terminal_limit_excess=limit_excess,
     )

@@ -104,9 +104,77 @@ def make_scenario(**sections):
 
 
 def solar_power_of(scenario) -> float:
-    """The constant solar power of a scenario [W]; other sun models are not supported here."""
-    assert scenario.solar.model == "constant", "the test re-integrator knows only the constant sun"
-    return float(scenario.solar.power_w)
+    """The constant solar power of a scenario [W]: a constant sun, or a table of one
+    constant irradiance (times the array's area and efficiency, at 25 degC cells);
+    other sun models are not supported here."""
+    solar = scenario.solar
+    if solar.model == "table":
+        with open(solar.file, encoding="utf-8") as stream:
+            rows = [row for row in csv.DictReader(line for line in stream if not line.startswith("#"))]
+        irradiance = {float(row["irradiance_w_m2"]) for row in rows}
+        assert len(irradiance) == 1, "the test re-integrator knows only a constant irradiance table"
+        return irradiance.pop() * solar.array_area_m2 * solar.array_efficiency
+    assert solar.model == "constant", "the test re-integrator knows only the constant sun"
+    return float(solar.power_w)
+
+
+# --------------------------------------------------------------------------------------
+# The car's losses, written out from the contract (not the planner's code)
+# --------------------------------------------------------------------------------------
+def has_losses(scenario) -> bool:
+    """True when the scenario gives a motor loss model, a pack resistance or an array temperature."""
+    return (
+        getattr(scenario, "motor", None) is not None
+        or scenario.battery.internal_resistance_ohm > 0.0
+        or scenario.solar.temperature_coefficient_per_k is not None
+    )
+
+
+def open_circuit_voltage(scenario, soc):
+    """V_oc [V] at ``soc``: the number, or scipy's PCHIP (Fritsch-Carlson) through the table."""
+    from scipy.interpolate import PchipInterpolator
+
+    table = scenario.battery.open_circuit_voltage_v
+    if not isinstance(table, list):
+        return np.full_like(np.asarray(soc, dtype=float), float(table))
+    x, y = zip(*table)
+    return PchipInterpolator(x, y, extrapolate=True)(soc)
+
+
+def chemical_power(scenario, terminal, soc):
+    """The chemistry's power ``V_oc I`` for terminal power ``P`` [W], with ``I`` the smaller
+    root of ``R I^2 - V_oc I + P = 0`` in its textbook form; ``P`` without resistance."""
+    resistance = scenario.battery.internal_resistance_ohm
+    if resistance <= 0.0:
+        return terminal
+    voltage = open_circuit_voltage(scenario, soc)
+    current = (voltage - np.sqrt(voltage**2 - 4.0 * resistance * terminal)) / (2.0 * resistance)
+    return voltage * current
+
+
+def traction_power(scenario, speed, drive, regen):
+    """Electrical power of the motor [W]: the constant efficiencies, or with [motor]
+    ``F_d V + c0 + c1 V + c2 V^2 + k F_d^2`` less the regenerated ``max(F_r V - k F_r^2, 0)``."""
+    car, motor = scenario.car, getattr(scenario, "motor", None)
+    if motor is None:
+        return drive * speed / car.drive_efficiency - regen * speed * car.regen_efficiency
+    k = motor.force2_loss_w_per_n2
+    base = motor.constant_loss_w + motor.speed_loss_w_s_per_m * speed + motor.speed2_loss_w_s2_per_m2 * speed**2
+    return drive * speed + base + k * drive**2 - np.maximum(regen * speed - k * regen**2, 0.0)
+
+
+def sun_power(scenario, reference_w, speed):
+    """The array's power [W] from its power at 25 degC cells: Faiman's cell temperature
+    ``T_air + E / (u0 + u1 v)`` (E = power / (area x efficiency), v the car's speed in
+    still air) and ``1 + gamma (T_cell - 298.15 K)``."""
+    solar = scenario.solar
+    gamma = solar.temperature_coefficient_per_k
+    if gamma is None:
+        return reference_w + 0.0 * speed
+    irradiance = reference_w / (solar.array_area_m2 * solar.array_efficiency)
+    air = scenario.environment.air_temperature_k or 298.15
+    cell = air + irradiance / (solar.u0_w_per_m2k + solar.u1_w_s_per_m3k * speed)
+    return reference_w * (1.0 + gamma * (cell - 298.15))
 
 
 # --------------------------------------------------------------------------------------
@@ -322,6 +390,7 @@ class ForwardRun:
         the kinetic deficit would draw (through the drive efficiency, or the regeneration
         it would forgo), never above ``max_soc`` [J]
     throughput_j : sum of each segment's |battery energy change| [J]
+    battery_loss_j : the pack's R I^2 integrated over the segments (0 without losses) [J]
     wheel_work_j : sum over segments of (|F| + D + R + |W_x|) ds at the plan's forces and
         speeds, the scale of the work error [J]
     """
@@ -335,6 +404,7 @@ class ForwardRun:
     energy_j: np.ndarray
     throughput_j: float
     wheel_work_j: float
+    battery_loss_j: float = 0.0
 
     @property
     def total_time_s(self) -> float:
@@ -461,10 +531,22 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
         kinetic = mechanical - weight * elevation_rise(x)
         return np.sqrt(np.maximum(2.0 * kinetic / mass_e, 0.0))
 
+    losses = has_losses(scenario)
+    plan_energy = np.asarray(plan.energy_j, dtype=float)
+    if not plan_has_interval_controls(plan):
+        plan_energy = plan_energy[::2]
+    blocks = 4 if losses else 3
+
     def rates(_, y):
         x, mechanical = y[:n], y[n : 2 * n]
         speed = speed_of(x, mechanical)
         drag, rolling = loads(start + x, speed)
+        if losses:
+            # the battery's chemical power, bus included: each segment from the plan's energy
+            terminal = traction_power(scenario, speed, drive, regen) + car.aux_power_w - sun_power(scenario, solar, speed)
+            soc = (plan_energy[:-1] + y[2 * n : 3 * n]) / battery.capacity_j
+            chemical = chemical_power(scenario, terminal, soc)
+            return np.concatenate([speed, (net_wheel - drag - rolling) * speed, -chemical, chemical - terminal])
         traction = physics.battery_power(
             drive, regen, speed, drive_efficiency=car.drive_efficiency,
             regen_efficiency=regen_efficiency, aux_power=0.0, solar_power=0.0,
@@ -489,9 +571,9 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
     v0 = np.where(at_rest, pull * delta, v[:-1])
     y0_mechanical = 0.5 * mass_e * v0**2 + weight * elevation_rise(x0)
     horizon = 2.0 * float(np.max(plan_dt)) + 1.0
-    y0 = np.concatenate([x0, y0_mechanical, np.zeros(n)])
+    y0 = np.concatenate([x0, y0_mechanical] + [np.zeros(n)] * (blocks - 2))
     scale_energy = np.maximum(0.5 * mass_e * np.max(v) ** 2 + weight * np.ptp(route.elevation_m), 1.0)
-    atol = np.concatenate([np.full(n, 1e-7), np.full(n, ODE_ATOL * scale_energy), np.full(n, ODE_ATOL * scale_energy)])
+    atol = np.concatenate([np.full(n, 1e-7)] + [np.full(n, ODE_ATOL * scale_energy)] * (blocks - 1))
     run = solve_ivp(rates, (0.0, horizon), y0, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
     assert run.status == 0, f"the time-domain integration failed: {run.message}"
     grid = np.linspace(0.0, horizon, 801)
@@ -502,11 +584,11 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
     def own_state(times):
         """Each segment's own (x, mechanical energy, traction energy) at its own time, in
         blocks (the dense output gives every segment's state at every time asked)."""
-        out = np.empty((3, n))
+        out = np.empty((blocks, n))
         for block in range(0, n, 256):
             cols = np.arange(block, min(block + 256, n))
             state = run.sol(times[cols])
-            for i in range(3):
+            for i in range(blocks):
                 out[i, cols] = state[i * n + cols, np.arange(cols.size)]
         return out
 
@@ -514,12 +596,13 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
     first = np.argmax(beyond, axis=1)
     tau = np.where(arrived, grid[np.maximum(first, 1)], horizon)
     for _ in range(6):
-        x, mechanical, _ = own_state(tau)
+        x, mechanical = own_state(tau)[:2]
         step = np.where(arrived, (x - length) / np.maximum(speed_of(x, mechanical), 1e-9), 0.0)
         tau = np.clip(tau - step, 0.0, horizon)
         if np.max(np.abs(step)) <= 1e-12 * horizon:
             break
-    x, mechanical, traction_energy = own_state(tau)
+    x, mechanical, traction_energy = own_state(tau)[:3]
+    battery_loss = own_state(tau)[3] if losses else np.zeros(n)
     end_speed_sq = np.where(arrived, speed_of(length, mechanical) ** 2, 0.0)
     for k in np.flatnonzero(~arrived):
         # stopped short (or too slow): when it stopped, and the v^2 it would have needed
@@ -533,6 +616,8 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
         tau[k] = high
         stop = run.sol(high)
         x[k], traction_energy[k] = stop[k], stop[2 * n + k]
+        if losses:
+            battery_loss[k] = stop[3 * n + k]
         net = net_force_at_rest(np.full(n, x[k]))[k]
         end_speed_sq[k] = 2.0 * min(float(net), -1e-9) / mass_e * (length[k] - x[k])
     tau = tau + delta
@@ -542,9 +627,14 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
     # drives, less (more) regeneration where it regenerates, nothing where the friction
     # brake takes it or an excess is braked away
     drives = (drive > 0.0) | ((deficit > 0.0) & (regen <= 0.0) & (brake <= 0.0))
-    correction = np.where(drives, deficit / car.drive_efficiency, np.where(regen > 0.0, deficit * regen_efficiency, 0.0))
-    bus = (car.aux_power_w - solar) * tau
-    change = traction_energy - correction - bus
+    if losses:
+        # the deficit's marginal cost through the motor taken as 1 (a small correction)
+        correction = np.where(drives, deficit, np.where(regen > 0.0, deficit, 0.0))
+        change = traction_energy - correction
+    else:
+        correction = np.where(drives, deficit / car.drive_efficiency, np.where(regen > 0.0, deficit * regen_efficiency, 0.0))
+        bus = (car.aux_power_w - solar) * tau
+        change = traction_energy - correction - bus
     energy = np.empty(n + 1)
     energy[0] = battery.initial_soc * battery.capacity_j if initial_energy_j is None else initial_energy_j
     ceiling = battery.max_soc * battery.capacity_j
@@ -556,7 +646,8 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
     force_sum = drive + regen + brake
     wheel_work = float(np.sum((force_sum + np.abs(drag) + rolling + np.abs(along)) * length))
     throughput = float(np.sum(np.abs(change)))
-    return ForwardRun(start, length, plan_dt, tau, end_speed_sq, deficit, energy, throughput, wheel_work)
+    return ForwardRun(start, length, plan_dt, tau, end_speed_sq, deficit, energy, throughput, wheel_work,
+                      float(np.sum(battery_loss)))
 
 
 def assert_consistent(

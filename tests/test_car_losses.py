@@ -145,3 +145,112 @@ def test_map_is_refused_and_keys_absent_change_nothing(tmp_path):
     assert math.isinf(scenario.battery.max_discharge_power_w) and math.isinf(scenario.battery.max_charge_power_w)
     assert scenario.solar.temperature_coefficient_per_k is None
     assert scenario.car.drive_efficiency == 0.9
+
+
+# --------------------------------------------------------------------------------------
+# 2. Flat road, constant sun, energy-limited lap: the constant speed of the energy balance
+# --------------------------------------------------------------------------------------
+LAP_M = 20_000.0
+AUX_W = 30.0
+LAP_WH = 300.0
+#: The motor of the closed-form tests: controller draw, iron and windage, copper [W, W s/m,
+#: W s^2/m^2, W/N^2].
+MOTOR_LOSSES = {"model": "losses", "constant_loss_w": 12.0, "speed_loss_w_s_per_m": 0.4,
+                "speed2_loss_w_s2_per_m2": 0.01, "force2_loss_w_per_n2": 5e-4}
+#: A pack of 120 V behind 0.5 Ohm: about 3 % of a 800 W draw lost as heat.
+PACK = {"open_circuit_voltage_v": 120.0, "internal_resistance_ohm": 0.5}
+#: A hot array: 1000 W/m^2 on 2.5 m^2 at 20 % (500 W at 25 degC cells), air at 30 degC.
+ARRAY = {"array_area_m2": 2.5, "array_efficiency": 0.2}
+HOT_AIR_K = 303.15
+IRRADIANCE_W_M2 = 1000.0
+GAMMA_PER_K = -0.004
+
+
+def level_load(car, density, speed):
+    """D + R [N] on level road in still air, eq. 2.1 and the rolling law written out."""
+    weight = car.mass_kg * physics.STANDARD_GRAVITY
+    return 0.5 * density * car.drag_area_m2 * speed**2 + (car.mu1 + car.mu2_s_per_m * speed) * weight
+
+
+def lap_scenario(tmp_path, motor=False, pack=False, array=False, transcription="trapezoidal"):
+    sections = {
+        "car": {"aux_power_w": AUX_W} if motor else {"aux_power_w": AUX_W, "drive_efficiency": 0.9},
+        "battery": {"capacity_wh": LAP_WH, "initial_soc": 1.0, "final_soc": 0.0, **(PACK if pack else {})},
+        "race": {"initial_speed_kph": "free", "final_speed_kph": "initial", "max_speed_kph": 130},
+        "solver": {"transcription": transcription},
+    }
+    if motor:
+        sections["motor"] = MOTOR_LOSSES
+    if array:
+        table = tmp_path / "sun.csv"
+        table.write_text(f"time_s,irradiance_w_m2\n0,{IRRADIANCE_W_M2}\n86400,{IRRADIANCE_W_M2}\n")
+        sections["solar"] = {"model": "table", "file": str(table), **ARRAY,
+                             "temperature_coefficient_per_k": GAMMA_PER_K}
+        sections["environment"] = {"air_temperature_k": HOT_AIR_K}
+    else:
+        sections["solar"] = {"model": "constant", "power_w": IRRADIANCE_W_M2 * 2.5 * 0.2}
+    return make_scenario(**sections)
+
+
+def lap_energy_j(scenario, motor, pack, array, speed, drive_efficiency=0.9):
+    """Chemical energy of one lap at constant ``speed`` [J], from the contract's formulas
+    (without [motor], the car's ``drive_efficiency``)."""
+    car = scenario.car
+    force = level_load(car, scenario.environment.density, speed)
+    if motor:
+        c = MOTOR_LOSSES
+        traction = (force * speed + c["constant_loss_w"] + c["speed_loss_w_s_per_m"] * speed
+                    + c["speed2_loss_w_s2_per_m2"] * speed**2 + c["force2_loss_w_per_n2"] * force**2)
+    else:
+        traction = force * speed / drive_efficiency
+    sun = IRRADIANCE_W_M2 * 2.5 * 0.2
+    if array:
+        # Faiman with pvlib's default u0 = 25, u1 = 6.84, the car's speed as the air's
+        cell = HOT_AIR_K + IRRADIANCE_W_M2 / (25.0 + 6.84 * speed)
+        sun *= 1.0 + GAMMA_PER_K * (cell - 298.15)
+    terminal = traction + AUX_W - sun
+    if pack:
+        v_oc, r = PACK["open_circuit_voltage_v"], PACK["internal_resistance_ohm"]
+        terminal = v_oc * (v_oc - math.sqrt(v_oc**2 - 4 * r * terminal)) / (2 * r)
+    return terminal * LAP_M / speed
+
+
+#: The closed-form tests' tolerance on the arrival time (the issue's 0.05 %) [-].
+CLOSED_FORM_TOLERANCE = 5e-4
+
+
+@pytest.mark.parametrize(
+    "motor, pack, array, transcription",
+    [
+        (True, False, False, "trapezoidal"),
+        (False, True, False, "trapezoidal"),
+        (False, False, True, "trapezoidal"),
+        (True, True, True, "trapezoidal"),
+        (True, True, True, "hermite-simpson"),
+    ],
+    ids=["motor", "resistance", "array temperature", "all", "all, hermite-simpson"],
+)
+def test_flat_lap_optimum_is_the_energy_balance_speed_with_losses(tmp_path, motor, pack, array, transcription):
+    # catches: a loss missing from the NLP or counted per metre instead of per second
+    # (the speed would differ), a chemical power of the wrong branch, the array's
+    # temperature at the wrong air speed or sign, the lap's energy not binding
+    route = Route.from_arrays(np.array([0.0, LAP_M]), np.full(2, 100.0))
+    scenario = lap_scenario(tmp_path, motor, pack, array, transcription)
+    budget = LAP_WH * J_PER_WH
+    speed = brentq(lambda v: lap_energy_j(scenario, motor, pack, array, v) - budget, 1.0, 35.0, xtol=1e-12, rtol=1e-14)
+    # the same car without this loss (an ideal motor in place of the loss model)
+    lossless = brentq(lambda v: lap_energy_j(scenario, False, False, False, v, 1.0 if motor else 0.9) - budget,
+                      1.0, 35.0, xtol=1e-12)
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=1000.0, global_guess=False))
+    checked = assert_consistent(plan, scenario, route, time_tolerance=1e-5, energy_tolerance=1e-5, work_tolerance=1e-5)
+    expected = LAP_M / speed
+    error = (plan.total_time_s - expected) / expected
+    print(f"\nlap: plan {plan.total_time_s:.4f} s, energy balance {expected:.4f} s ({error:+.2e}); "
+          f"{speed * 3.6:.3f} km/h with the losses, {lossless * 3.6:.3f} km/h without; "
+          f"forward check {checked['time_error']:.1e} / {checked['energy_error']:.1e}")
+    # the loss moves the optimum by more than five times the tolerance (0.6 % to 3.7 %
+    # here), so a plan that left it out would fail
+    assert abs(speed - lossless) / lossless > 5 * CLOSED_FORM_TOLERANCE
+    assert abs(error) <= CLOSED_FORM_TOLERANCE
+    assert np.max(np.abs(plan.speed_mps - speed)) / speed <= CLOSED_FORM_TOLERANCE
+    assert plan.energy_j[-1] <= 1e-4 * budget

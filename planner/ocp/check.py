@@ -25,6 +25,11 @@ from .guesses import heading_interpolator
 #: Largest accepted re-simulation deviation, time of the driving time and energy of the
 #: energy throughput [-].
 RESIMULATION_TOLERANCE = 1e-3
+#: Share by which the re-simulated terminal power may exceed the pack's discharge or charge
+#: limit [-]: its sub-step forces follow the load inside an interval, the plan's are held
+#: (a plan at the limit reads a little above it between nodes).  Beyond ``V_oc^2 / 4R``
+#: the plan keeps a 2 % margin, and no current at all gives more.
+TERMINAL_LIMIT_TOLERANCE = 1e-2
 #: Largest relative speed change over an interval where the motor's power limit binds [-]:
 #: there a constant force over the interval under-uses the power (F <= P / max(v)).
 POWER_LIMITED_SPEED_CHANGE = 0.02
@@ -162,6 +167,8 @@ def report(plans, check: RaceCheck) -> dict:
         "max_drive_force_n": max(float(np.max(p.drive_force_n)) for p in plans),
         "max_drive_power_w": max(float(np.max(p.drive_force_n * p.speed_mps)) for p in plans),
         "min_resimulated_soc": check.lowest_energy_j / plans[0].capacity_j,
+        "battery_loss_wh": sum(run.battery_loss_j for run in check.runs) / J_PER_WH,
+        "motor_loss_wh": sum(run.motor_loss_j for run in check.runs) / J_PER_WH,
         "phases": check.phases,
     }
 
@@ -188,6 +195,10 @@ def refuse_broken_limits(car, plans, check: RaceCheck, floor_j: float, accuracy:
         problems.append("the plan exceeds the motor's power")
     if np.min(energy) < floor_j - 1e-6 * capacity:
         problems.append("the plan runs the battery below its floor")
+    excess = max(run.terminal_limit_excess for run in check.runs)
+    if excess > TERMINAL_LIMIT_TOLERANCE:
+        what = "beyond V_oc^2 / 4R, which no current gives" if not np.isfinite(excess) else f"{excess:.2%} beyond its limit"
+        problems.append(f"driven again, the plan asks the battery for a terminal power {what}")
     if accuracy and check.floor_dip > RESIMULATION_TOLERANCE:
         problems.append("driven again, the plan runs the battery below its floor between nodes")
     if problems:

@@ -301,7 +301,7 @@ class _CruiseTrack:
         self.grid = grid
         self.speed = speed
         self.time = np.r_[0.0, np.cumsum(ds / speed)]
-        self.traction = np.r_[0.0, np.cumsum(np.asarray(model.traction_energy_rate(drive, regen)) * ds)]
+        self.traction = np.r_[0.0, np.cumsum(np.asarray(model.traction_energy_rate(drive, regen, speed)) * ds)]
         self.launch_j = np.asarray(0.5 * model.effective_mass * speed**2 / car.drive_efficiency)
 
     def time_at(self, s):

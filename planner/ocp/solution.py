@@ -40,12 +40,26 @@ def with_midpoints(model: VehicleModel, stretch: Stretch, values: dict):
     with np.errstate(divide="ignore"):
         inverse = np.where(v > 0.0, 1.0 / np.maximum(v, 1e-300), 0.0)
     t_m = 0.5 * (t[1:] + t[:-1]) + ds / 8.0 * (inverse[:-1] - inverse[1:])
-    traction = model.traction_energy_rate(values["drive"], values["regen"])
-    bus = np.asarray(model.bus_power(s, t), dtype=float) * np.ones_like(s)
-    energy_rate = -traction - bus * inverse
-    e_m = 0.5 * (energy[1:] + energy[:-1]) + ds / 8.0 * (energy_rate[:-1] - energy_rate[1:])
     at_rest = [k for k, ends in ((0, v[0] <= 0.0), (ds.size - 1, v.size > 2 and v[-1] <= 0.0)) if ends]
-    for k in at_rest:
+    if model.has_losses:
+        heading = stretch.heading_deg
+        chemical = np.asarray(model.battery_power(v, values["drive"], values["regen"], s, t, energy, heading), dtype=float)
+        energy_rate = -chemical * inverse
+        e_m = 0.5 * (energy[1:] + energy[:-1]) + ds / 8.0 * (energy_rate[:-1] - energy_rate[1:])
+        for k in at_rest:
+            first_half = ds[k] / (v[k] + v_m[k])
+            t_m[k] = t[k] + first_half
+            head_m = None if heading is None else stretch.midpoint_heading_deg[k]
+            chemical_m = float(np.asarray(model.battery_power(
+                v_m[k], values["drive_mid"][k], values["regen_mid"][k], s_m[k], t_m[k],
+                0.5 * (energy[k] + energy[k + 1]), head_m), dtype=float))
+            e_m[k] = energy[k] - first_half * 0.5 * (chemical[k] + chemical_m)
+    else:
+        traction = model.traction_energy_rate(values["drive"], values["regen"])
+        bus = np.asarray(model.bus_power(s, t), dtype=float) * np.ones_like(s)
+        energy_rate = -traction - bus * inverse
+        e_m = 0.5 * (energy[1:] + energy[:-1]) + ds / 8.0 * (energy_rate[:-1] - energy_rate[1:])
+    for k in ([] if model.has_losses else at_rest):
         # the interval's halves at constant acceleration, from its first node
         first_half = ds[k] / (v[k] + v_m[k])
         t_m[k] = t[k] + first_half
@@ -101,17 +115,35 @@ def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j
             node_mean[name] = values[name]
     car = model.car
     drag, rolling, along = model.road_load(speed, stretch.grade_rad, s, clock, stretch.heading_deg)
-    solar = np.broadcast_to(np.asarray(model.solar_model.power_w(s, clock), dtype=float), s.shape).copy()
-    battery = np.asarray(model.battery_power(speed, node_mean["drive"], node_mean["regen"], s, clock), dtype=float)
+    heading = stretch.heading_deg
+    if model.has_losses:
+        solar = np.broadcast_to(np.asarray(model.sun_power(s, clock, speed, heading), dtype=float), s.shape).copy()
+        battery = np.asarray(model.battery_power(
+            speed, node_mean["drive"], node_mean["regen"], s, clock, np.asarray(values["energy"], dtype=float), heading
+        ), dtype=float) * np.ones_like(s)
+    else:
+        solar = np.broadcast_to(np.asarray(model.solar_model.power_w(s, clock), dtype=float), s.shape).copy()
+        battery = np.asarray(model.battery_power(speed, node_mean["drive"], node_mean["regen"], s, clock), dtype=float)
     energy = np.array(values["energy"], dtype=float)
     if interval_controls:
         # Solar energy spilled where the battery was full, shown as array power not taken
         # (the columns still balance); the battery accumulated again (module docstring).
         dt = np.diff(clock)
         bus = car.aux_power_w - solar
-        offered = -np.diff(s) * model.traction_energy_rate(per_interval["drive"], per_interval["regen"]) - dt * 0.5 * (
-            bus[1:] + bus[:-1]
-        )
+        if model.has_losses:
+            # the NLP's row: chemical power at both ends of each interval under its held force
+            nlp_energy = np.asarray(values["energy"], dtype=float)
+            ends = [
+                np.asarray(model.battery_power(speed[side], per_interval["drive"], per_interval["regen"], s[side],
+                                               clock[side], nlp_energy[side], None if heading is None else heading[side]),
+                           dtype=float)
+                for side in (slice(None, -1), slice(1, None))
+            ]
+            offered = -dt * 0.5 * (ends[0] + ends[1])
+        else:
+            offered = -np.diff(s) * model.traction_energy_rate(per_interval["drive"], per_interval["regen"]) - dt * 0.5 * (
+                bus[1:] + bus[:-1]
+            )
         steps = np.maximum(offered, np.diff(values["energy"]))
         for k, step in enumerate(steps):
             energy[k + 1] = min(energy[k] + step, max(max_energy_j, energy[k]))

@@ -181,7 +181,11 @@ class Trapezoidal(Transcription):
         nodes = route.nodes
         # The sun and the wind at the nodes, one vectorised call each (their splines are
         # call nodes: evaluated once for all nodes rather than once per interval end).
-        bus = _row(model.bus_power(nodes, _row(clock)) + 0.0 * _row(clock))
+        if model.has_array_temperature:
+            # the array's power at 25 degC cells: the interval corrects it at the node speeds
+            bus = _row(model.car.aux_power_w - model.solar_model.power_w(nodes, _row(clock)) + 0.0 * _row(clock))
+        else:
+            bus = _row(model.bus_power(nodes, _row(clock)) + 0.0 * _row(clock))
         if model.calm:
             wind = ca.DM.zeros(2, n)
         else:
@@ -194,9 +198,10 @@ class Trapezoidal(Transcription):
         states_b = ca.vertcat(_row(v[1:]), _row(energy[1:]), _row(clock[1:]))
         controls = ca.vertcat(_row(drive), _row(regen), _row(brake))
         interval = trapezoidal_interval(model, scales, route.with_heading)
-        defects, power = interval.map(n - 1, MAP_PARALLELIZATION, MAP_THREADS)(
+        outputs = interval.map(n - 1, MAP_PARALLELIZATION, MAP_THREADS)(
             states_a, states_b, controls, route_a, route_b, environment[:, :-1], environment[:, 1:], route.interval_grade
         )
+        defects, power = outputs[0], outputs[1]
         ds = nodes[:, 1:] - nodes[:, :-1]
         # the penalty on the vectors, so that the objective's gradient does not run the
         # whole mapped graph
@@ -212,12 +217,18 @@ class Trapezoidal(Transcription):
         program.constrain(ca.vec(defects[2, :]), 1.0, np.where(near_full, -np.inf, 0.0), 0.0)
         zone = [int(i) for i in np.flatnonzero(near_full)]
         spilled = ca.DM.zeros(1, 1)
-        if zone:
+        if zone and model.has_losses:
+            # the row's own drawn energy, dt (P_chem,a + P_chem,b) / 2
+            take = lambda x: _row(x)[:, zone]
+            spilled = -ca.sum2(take(energy[1:] - energy[:-1]) + take(outputs[3]))
+        elif zone:
             take = lambda x: _row(x)[:, zone]
             steps = take(energy[1:] - energy[:-1]) + take(ds) * take(model.traction_energy_rate(drive, regen))
             spilled = -ca.sum2(steps + take(clock[1:] - clock[:-1]) * 0.5 * take(bus[:, 1:] + bus[:, :-1]))
         if np.isfinite(car.max_drive_power_w):
             program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w)
+        if model.has_losses:
+            _terminal_rows(program, model, outputs[2])
         return PhaseEnds(v[0], v[-1], energy[0], energy[-1], clock[0], clock[-1], ca.sum2(overlap), spilled)
 
 
@@ -279,8 +290,11 @@ class HermiteSimpson(Transcription):
             pieces.append(regular.map(count, MAP_PARALLELIZATION, MAP_THREADS)(*arguments))
         if tail is not None:
             pieces.append(tail)
-        defects, power, overlap, energy_mid = (ca.horzcat(*(p[i] for p in pieces)) for i in range(4))
+        outputs = len(pieces[0])
+        defects, power, overlap, energy_mid, *terminal = (ca.horzcat(*(p[i] for p in pieces)) for i in range(outputs))
         program.constrain(ca.vec(defects), 1.0)
+        if terminal:
+            _terminal_rows(program, model, terminal[0])
         # the battery's bounds hold at the midpoints too
         program.constrain(ca.vec(energy_mid), scales.energy_j, bounds.energy_floor, bounds.energy_ceiling)
         if np.isfinite(car.max_drive_power_w):
@@ -294,6 +308,36 @@ TRANSCRIPTIONS = {"trapezoidal": Trapezoidal, "hermite-simpson": HermiteSimpson}
 def transcription_named(name: str) -> Transcription:
     """The transcription of a scenario's ``solver.transcription``."""
     return TRANSCRIPTIONS[name]()
+
+
+def _terminal_rows(program: Program, model: VehicleModel, terminal) -> None:
+    """The battery's terminal power limits at each interval end: rows 0 (power [W]) and,
+    with internal resistance, 1 (power less the largest the pack can give there [W])."""
+    scale = max(model.car.max_drive_power_w if np.isfinite(model.car.max_drive_power_w) else 1e3, 1.0)
+    low = -model.max_charge_power_w
+    high = model.max_discharge_power_w
+    if np.isfinite(low) or np.isfinite(high):
+        program.constrain(ca.vec(terminal[0, :]), scale, low, high)
+    if model.has_resistance:
+        # beyond V_oc^2 / 4R no current gives the power: no plan may ask for it
+        program.constrain(ca.vec(terminal[1, :]), scale, -np.inf, 0.0)
+
+
+def _node_powers(model: VehicleModel, speed, drive, regen, energy, bus_reference, air_speed):
+    """Terminal and chemical power [W] at one point of an interval (losses only)."""
+    bus = model.car.aux_power_w - model.temperature_corrected_sun(model.car.aux_power_w - bus_reference, air_speed)
+    terminal = model.traction_power(speed, drive, regen) + bus
+    return terminal, model.chemical_power(terminal, energy)
+
+
+def _terminal_output(model: VehicleModel, terminals, energies):
+    """Rows of :func:`_terminal_rows` over the points of one interval."""
+    rows = [ca.horzcat(*terminals)]
+    if model.has_resistance:
+        rows.append(ca.horzcat(*(p - model.terminal_power_limit(e) for p, e in zip(terminals, energies))))
+    else:
+        rows.append(0.0 * rows[0])
+    return ca.vertcat(*rows)
 
 
 # ---- interval functions -------------------------------------------------------------
@@ -332,14 +376,30 @@ def trapezoidal_interval(model: VehicleModel, scales: Scales, with_heading: bool
     kinetic = (0.5 * vb * vb - 0.5 * va * va) / ds - net / model.effective_mass
     dt = tb - ta
     clock = dt * (va + vb) - 2.0 * ds
-    battery = (eb - ea) + ds * model.traction_energy_rate(drive, regen) + dt * 0.5 * (env_a[0] + env_b[0])
+    outputs = []
+    if model.has_losses:
+        # Power at the two nodes from the held force and the node speeds, integrated by
+        # the trapezoidal rule in time; without losses dt (v_a + v_b) / 2 = ds makes this
+        # the row below.  The motor's losses are power, so they count over the time the
+        # interval takes, also from a standing start.
+        air = lambda speed, route, clock_, heading, env: (
+            model.air_speed(speed, route[0], clock_, heading, wind=(env[1], env[2]))
+            if model.has_array_temperature else speed
+        )
+        terminal_a, chemical_a = _node_powers(model, va, drive, regen, ea, env_a[0], air(va, route_a, ta, heading_a, env_a))
+        terminal_b, chemical_b = _node_powers(model, vb, drive, regen, eb, env_b[0], air(vb, route_b, tb, heading_b, env_b))
+        drawn = dt * 0.5 * (chemical_a + chemical_b)
+        battery = (eb - ea) + drawn
+        outputs = [_terminal_output(model, (terminal_a, terminal_b), (ea, eb)), drawn]
+    else:
+        battery = (eb - ea) + ds * model.traction_energy_rate(drive, regen) + dt * 0.5 * (env_a[0] + env_b[0])
     defects = ca.vertcat(
         kinetic / (scales.force_n / model.effective_mass),
         clock / (2.0 * ds),
         battery / (ds * scales.force_n / car.drive_efficiency),
     )
     power = ca.vertcat(drive * va, drive * vb)
-    return ca.Function("trapezoidal_interval", [a, b, u, route_a, route_b, env_a, env_b, mean_grade], [defects, power])
+    return ca.Function("trapezoidal_interval", [a, b, u, route_a, route_b, env_a, env_b, mean_grade], [defects, power] + outputs)
 
 
 def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: bool, at_rest: bool) -> ca.Function:
@@ -371,7 +431,8 @@ def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: 
 
     ka = kinetic_rate(va, ua, route_a[1], route_a[0], ta, heading_a)
     kb = kinetic_rate(vb, ub, route_b[1], route_b[0], tb, heading_b)
-    tra_a, tra_b, tra_m = (model.traction_energy_rate(u[0], u[1]) for u in (ua, ub, um))
+    if not model.has_losses:
+        tra_a, tra_b, tra_m = (model.traction_energy_rate(u[0], u[1]) for u in (ua, ub, um))
     bus_a, bus_b = model.bus_power(route_a[0], ta), model.bus_power(route_b[0], tb)
     if at_rest:
         first_half, second_half = ds / (va + vm), ds / (vm + vb)
@@ -382,7 +443,27 @@ def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: 
         dt = ds / 6.0 * (1.0 / va + 4.0 / vm + 1.0 / vb)
     km = kinetic_rate(vm, um, grade_m, sm, tm, heading_m)
     bus_m = model.bus_power(sm, tm)
-    if at_rest:
+    if model.has_losses:
+        # chemical power at the three points, Simpson's weights in distance over 1/v
+        # (over the two halves in time at rest); the midpoint's open-circuit voltage at
+        # the mean of the two node energies
+        def chemical(speed, u, dist, clock_, head, energy_):
+            terminal = model.terminal_power(speed, u[0], u[1], dist, clock_, head)
+            return terminal, model.chemical_power(terminal, energy_)
+
+        em_guess = 0.5 * (ea + eb)
+        (pt_a, pc_a), (pt_m, pc_m), (pt_b, pc_b) = (
+            chemical(va, ua, route_a[0], ta, heading_a, ea),
+            chemical(vm, um, sm, tm, heading_m, em_guess),
+            chemical(vb, ub, route_b[0], tb, heading_b, eb),
+        )
+        if at_rest:
+            drawn = first_half * 0.5 * (pc_a + pc_m) + second_half * 0.5 * (pc_m + pc_b)
+        else:
+            drawn = ds / 6.0 * (pc_a / va + 4.0 * pc_m / vm + pc_b / vb)
+        tra_a = tra_b = tra_m = 0.0
+        bus_energy = drawn
+    elif at_rest:
         bus_energy = first_half * 0.5 * (bus_a + bus_m) + second_half * 0.5 * (bus_m + bus_b)
     else:
         bus_energy = ds / 6.0 * (bus_a / va + 4.0 * bus_m / vm + bus_b / vb)
@@ -408,9 +489,16 @@ def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: 
     braking = (ua[1] + ua[2] + 4.0 * (um[1] + um[2]) + ub[1] + ub[2]) / 6.0
     friction = (ua[2] + 4.0 * um[2] + ub[2]) / 6.0
     overlap = ds * (driving * braking + FRICTION_PRICE_N * friction)
-    if at_rest:
+    outputs = []
+    if model.has_losses:
+        if at_rest:
+            energy_mid = ea - first_half * 0.5 * (pc_a + pc_m)
+        else:
+            energy_mid = 0.5 * (ea + eb) + ds / 8.0 * ((-pc_a / va) - (-pc_b / vb))
+        outputs = [_terminal_output(model, (pt_a, pt_m, pt_b), (ea, em_guess, eb))]
+    elif at_rest:
         energy_mid = ea - 0.25 * ds * (tra_a + tra_m) - first_half * 0.5 * (bus_a + bus_m)
     else:
         energy_mid = 0.5 * (ea + eb) + ds / 8.0 * ((-tra_a - bus_a / va) - (-tra_b - bus_b / vb))
     name = "hermite_simpson_at_rest" if at_rest else "hermite_simpson_interval"
-    return ca.Function(name, [a, b, ua, ub, mid, route_a, route_b, route_m, mean_grade], [defects, power, overlap, energy_mid])
+    return ca.Function(name, [a, b, ua, ub, mid, route_a, route_b, route_m, mean_grade], [defects, power, overlap, energy_mid] + outputs)
