@@ -148,7 +148,8 @@ def chemical_power(scenario, terminal, soc):
     if resistance <= 0.0:
         return terminal
     voltage = open_circuit_voltage(scenario, soc)
-    current = (voltage - np.sqrt(voltage**2 - 4.0 * resistance * terminal)) / (2.0 * resistance)
+    # (held at the limit V_oc^2 / 4R where the integrator's trial steps go beyond it)
+    current = (voltage - np.sqrt(np.maximum(voltage**2 - 4.0 * resistance * terminal, 0.0))) / (2.0 * resistance)
     return voltage * current
 
 

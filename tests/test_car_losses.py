@@ -254,3 +254,86 @@ def test_flat_lap_optimum_is_the_energy_balance_speed_with_losses(tmp_path, moto
     assert abs(error) <= CLOSED_FORM_TOLERANCE
     assert np.max(np.abs(plan.speed_mps - speed)) / speed <= CLOSED_FORM_TOLERANCE
     assert plan.energy_j[-1] <= 1e-4 * budget
+
+
+# --------------------------------------------------------------------------------------
+# 3. Internal resistance: the plan's battery losses are R I^2 of the profile driven again
+# --------------------------------------------------------------------------------------
+def hills(length_m=12_000.0, spacing_m=50.0):
+    s = np.arange(0.0, length_m + 0.5 * spacing_m, spacing_m)
+    z = 200.0 + 25.0 * np.sin(2.0 * np.pi * s / 4000.0) + 6.0 * np.sin(2.0 * np.pi * s / 1300.0 + 1.0)
+    return Route.from_arrays(s, z)
+
+
+def test_plan_battery_losses_are_r_i_squared_of_the_driven_profile():
+    # catches: battery losses reported that are not the plan's (or not R I^2), a pack whose
+    # voltage does not follow the state of charge, the chemical energy integrated at the
+    # wrong rate (the forward check's energy would part from the plan's)
+    route = hills()
+    # a voltage falling with the charge (two rows: the planner's monotone cubic and
+    # scipy's PCHIP are the same straight line; with three their end slopes differ and
+    # R I^2 by 0.15 %)
+    pack = {"capacity_wh": 700.0, "open_circuit_voltage_v": [[0.0, 100.0], [1.0, 134.0]],
+            "internal_resistance_ohm": 0.4, "final_soc": 0.1}
+    scenario = make_scenario(
+        car={"drive_efficiency": 0.92, "regen_efficiency": 0.6, "max_regen_force_n": 300.0, "aux_power_w": 20.0},
+        battery=pack,
+        solar={"model": "constant", "power_w": 400.0},
+        race={"initial_speed_kph": 60.0, "final_speed_kph": "free", "max_speed_kph": 110.0},
+    )
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=100.0))
+    checked = assert_consistent(plan, scenario, route)
+    driven = checked["run"].battery_loss_j
+    # the plan's own: each interval's held forces at its two node speeds, the battery at
+    # the plan's node energies, R I^2 = V_oc I - P by the trapezoidal rule in time
+    from helpers import chemical_power, traction_power
+
+    drive, regen = plan.drive_force_n[:-1], plan.regen_force_n[:-1]
+    soc = plan.energy_j / scenario.battery.capacity_j
+    ends = []
+    for side in (slice(None, -1), slice(1, None)):
+        terminal = (traction_power(scenario, plan.speed_mps[side], drive, regen)
+                    + scenario.car.aux_power_w - plan.solar_power_w[side])
+        ends.append(chemical_power(scenario, terminal, soc[side]) - terminal)
+    planned = float(np.sum(0.5 * (ends[0] + ends[1]) * np.diff(plan.time_s)))
+    reported = plan.summary()["resimulation"]["battery_loss_wh"] * J_PER_WH
+    print(f"\nR I^2: plan {planned / J_PER_WH:.4f} Wh, summary {reported / J_PER_WH:.4f} Wh, "
+          f"driven forward {driven / J_PER_WH:.4f} Wh ({(planned - driven) / driven:+.2e}, {(reported - driven) / driven:+.2e})")
+    assert driven > 0.01 * checked["throughput_wh"] * J_PER_WH  # the resistance matters (a few %)
+    assert abs(planned - driven) <= 1e-3 * driven
+    assert abs(reported - driven) <= 1e-3 * driven
+
+
+# --------------------------------------------------------------------------------------
+# 4. A hill climb at full power with copper losses: the force spreads
+# --------------------------------------------------------------------------------------
+def test_copper_losses_spread_the_force_on_a_climb():
+    # catches: copper losses (k F^2) not seen by the optimiser (the plan would keep the
+    # lossless car's peak force), or seen but not re-simulated alike (the checks would fail)
+    s = np.arange(0.0, 6000.0 + 1.0, 25.0)
+    z = 100.0 + np.interp(s, [0, 2500, 3000, 3500, 4000, 6000], [0, 0, 40, 40, 0, 0])  # 8 % up and down
+    route = Route.from_arrays(s, z)
+    common = {
+        "car": {"max_drive_power_w": 4000.0, "max_drive_force_n": 800.0},
+        "battery": {"capacity_wh": 80.0, "final_soc": 0.0},
+        "solar": {"model": "constant", "power_w": 300.0},
+        "race": {"initial_speed_kph": "free", "final_speed_kph": "initial", "max_speed_kph": 130.0},
+    }
+    plans = {}
+    # k = 1e-2 W/N^2: 400 W of copper losses at the climb's 200 N, a tenth of full power
+    for name, motor in (("lossless", {"model": "losses"}), ("copper", {"model": "losses", "force2_loss_w_per_n2": 1e-2})):
+        scenario = make_scenario(motor=motor, **common)
+        plan = solve(scenario, route, SolveOptions(quiet=True, step_m=100.0))
+        checked = assert_consistent(plan, scenario, route)
+        resim = plan.summary()["resimulation"]
+        assert resim["resimulation_time_error"] <= 1e-3 and resim["resimulation_energy_error"] <= 1e-3
+        plans[name] = plan
+        print(f"\n{name}: {plan.total_time_s:.2f} s, peak force {np.max(plan.drive_force_n):.1f} N, "
+              f"peak power {np.max(plan.drive_force_n * plan.speed_mps):.1f} W, forward {checked['time_error']:.1e} / "
+              f"{checked['energy_error']:.1e}, re-simulated {resim['resimulation_time_error']:.1e} / "
+              f"{resim['resimulation_energy_error']:.1e}")
+    lossless, copper = plans["lossless"], plans["copper"]
+    # the lossless car climbs at full power (measured: 4000 W, peak 203 N) ...
+    assert np.max(lossless.drive_force_n * lossless.speed_mps) >= 0.999 * 4000.0
+    # ... the copper-loss car spreads its force (measured: peak 172 N, 15 % lower)
+    assert np.max(copper.drive_force_n) < 0.9 * np.max(lossless.drive_force_n)
