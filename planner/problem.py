@@ -96,6 +96,33 @@ def _at_least(x, low):
     return np.maximum(x, low)
 
 
+class ParkedWarmArray:
+    """A sun model whose parked power is at the still-air cell temperature.
+
+    Driving, ``power_w`` stays the sun model's own (at 25 degC cells): the car model
+    corrects it at the car's air speed.  Parked, ``stationary_power_w`` and
+    ``stationary_energy_j`` are corrected in still air.  Everything else is the sun
+    model's.
+    """
+
+    def __init__(self, base, model: "VehicleModel"):
+        self.base = base
+        self.model = model
+
+    def __getattr__(self, name):
+        return getattr(self.base, name)
+
+    def stationary_power_w(self, distance_m, time_s):
+        """Parked power [W] at the still-air cell temperature."""
+        return self.model.temperature_corrected_sun(self.base.stationary_power_w(distance_m, time_s), 0.0)
+
+    def stationary_energy_j(self, distance_m: float, t0_s: float, t1_s: float) -> float:
+        """Parked energy [J]: the sun model's integral, of the corrected power."""
+        from .solar import SolarModel
+
+        return SolarModel.stationary_energy_j(self, distance_m, t0_s, t1_s)
+
+
 class VehicleModel:
     """The car, its air and its bus, as expressions valid on numpy arrays and CasADi symbols.
 
@@ -142,6 +169,8 @@ class VehicleModel:
             self.faiman = (solar.u0_w_per_m2k, solar.u1_w_s_per_m3k)
             air = scenario.environment.air_temperature_k
             self.air_temperature = DEFAULT_AIR_TEMPERATURE_K if air is None else air
+            # parked, the still-air cell temperature (the charge at stops and nights)
+            self.solar_model = ParkedWarmArray(solar_model, self)
 
     # ---- which losses the car has ---------------------------------------------------
     @property
