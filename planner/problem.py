@@ -36,6 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import casadi as ca
+
 from . import losses, mathops
 from . import physics
 from .scenario import DEFAULT_AIR_TEMPERATURE_K, Scenario
@@ -50,6 +52,9 @@ CREEP_SPEED = 0.5
 #: NLP bounds the terminal power below it, so the square root of the chemical power stays
 #: real with room for the interior point's steps.
 BATTERY_LIMIT_MARGIN = 0.98
+#: Share of ``V_oc^2 / 4R`` at which the NLP's chemical power stops growing [-]: above
+#: the plans' bound, so that a first guess beyond the limit stays finite.
+BATTERY_GUARD = 0.99
 #: Width of the smoothed floor on the regenerating motor's speed headroom ``V - k F`` [m s^-1]:
 #: the regenerated power ``F (V - k F)`` is never below 0, exactly 0 at ``F = 0``, and
 #: above the exact floor by ``F eps^2 / (4 (V - k F))`` away from it (1.25e-4 W at 100 N, 20 m/s).
@@ -90,8 +95,6 @@ class Stretch:
 def _at_least(x, low):
     """``max(x, low)`` for numbers, arrays and CasADi values."""
     if mathops.is_symbolic(x):
-        import casadi as ca
-
         return ca.fmax(x, low)
     return np.maximum(x, low)
 
@@ -192,8 +195,9 @@ class VehicleModel:
 
     @property
     def has_losses(self) -> bool:
-        """True when any loss changes the battery bookkeeping from the constant efficiencies."""
-        return self.has_motor_losses or self.has_resistance or self.has_array_temperature
+        """True when any loss (or a terminal limit) makes the battery bookkeeping the
+        terminal and chemical powers' rather than the constant efficiencies' per metre."""
+        return self.has_motor_losses or self.has_array_temperature or self.has_terminal_limits
 
     @property
     def calm(self) -> bool:
@@ -341,13 +345,22 @@ class VehicleModel:
         """Power at the battery's terminals [W], positive = discharge: traction + aux - sun."""
         return self.traction_power(speed, drive, regen) + self.bus_power(distance, time, speed, heading_deg, wind)
 
-    def chemical_power(self, terminal, energy):
+    def chemical_power(self, terminal, energy, guarded=False):
         """Power the battery's chemistry gives for a terminal power [W] at energy ``energy`` [J]:
         ``V_oc I`` with ``V_oc I - R I^2 = P`` (:func:`planner.losses.battery_chemical_power`);
-        the terminal power itself without internal resistance."""
+        the terminal power itself without internal resistance.
+
+        Beyond ``V_oc^2 / 4R`` it is NaN; ``guarded`` (the NLP) evaluates it at most at
+        :data:`BATTERY_GUARD` of that limit instead, which changes nothing where a plan
+        may be (below :data:`BATTERY_LIMIT_MARGIN` of it) and keeps a first guess that
+        asks for more finite.
+        """
         if not self.has_resistance:
             return terminal
         voltage = self.open_circuit_voltage(energy / self.capacity_j)
+        if guarded:
+            ceiling = BATTERY_GUARD * losses.battery_power_limit(voltage, self.resistance)
+            terminal = ca.fmin(terminal, ceiling) if mathops.is_symbolic(terminal, ceiling) else np.minimum(terminal, ceiling)
         return losses.battery_chemical_power(terminal, voltage, self.resistance)
 
     def terminal_power_limit(self, energy):

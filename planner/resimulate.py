@@ -196,9 +196,10 @@ def resimulate(
         if model.has_resistance:
             # the open-circuit voltage follows the energy the chemical power leaves: a
             # fixed point, a contraction by about R P / V_oc^2 per pass
+            # (held finite beyond V_oc^2 / 4R, which the limit check below refuses)
             for _ in range(RESISTANCE_PASSES):
-                power_left = np.asarray(model.chemical_power(terminal_left, energy[:-1]), dtype=float)
-                power_right = np.asarray(model.chemical_power(terminal_right, energy[1:]), dtype=float)
+                power_left = np.asarray(model.chemical_power(terminal_left, energy[:-1], guarded=True), dtype=float)
+                power_right = np.asarray(model.chemical_power(terminal_right, energy[1:], guarded=True), dtype=float)
                 energy = accumulate(power_left, power_right)
             battery_loss_j = float(np.sum(0.5 * ((power_left - terminal_left) + (power_right - terminal_right)) * dt))
         terminal = np.r_[terminal_left, terminal_right[-1]]
@@ -207,8 +208,6 @@ def resimulate(
         if model.has_resistance:
             largest = np.asarray(model.terminal_power_limit(energy), dtype=float) / BATTERY_LIMIT_MARGIN
             shares.append(float(np.max(terminal / largest)))
-            if not np.all(np.isfinite(power_left)) or not np.all(np.isfinite(power_right)):
-                shares.append(np.inf)
         limit_excess = max(0.0, max(shares) - 1.0)
     else:
         energy = accumulate(power_left, power_right)

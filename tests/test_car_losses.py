@@ -337,3 +337,44 @@ def test_copper_losses_spread_the_force_on_a_climb():
     assert np.max(lossless.drive_force_n * lossless.speed_mps) >= 0.999 * 4000.0
     # ... the copper-loss car spreads its force (measured: peak 172 N, 15 % lower)
     assert np.max(copper.drive_force_n) < 0.9 * np.max(lossless.drive_force_n)
+
+
+# --------------------------------------------------------------------------------------
+# 5. Terminal power limits and V_oc^2 / 4R bind in the plan
+# --------------------------------------------------------------------------------------
+def plan_terminal_power(scenario, plan):
+    """Each interval end's terminal power [W] from the plan's held forces and node speeds
+    (the contract's formulas: constant efficiencies, aux, the array's column)."""
+    from helpers import traction_power
+
+    drive, regen = plan.drive_force_n[:-1], plan.regen_force_n[:-1]
+    return np.concatenate([
+        traction_power(scenario, plan.speed_mps[side], drive, regen) + scenario.car.aux_power_w - plan.solar_power_w[side]
+        for side in (slice(None, -1), slice(1, None))
+    ])
+
+
+@pytest.mark.parametrize("battery, limit_w, start_kph", [
+    ({"max_discharge_power_w": 1500.0}, 1500.0, 0.0),
+    # V_oc^2 / 4R = 120^2 / 8 = 1800 W, of which a plan may ask 98 % (a rolling start: from
+    # rest at this limit the plan stalls 0.11 % off in energy, see NOTES.md)
+    ({"open_circuit_voltage_v": 120.0, "internal_resistance_ohm": 2.0}, 0.98 * 1800.0, 30.0),
+], ids=["discharge limit", "V_oc^2/4R"])
+def test_full_acceleration_keeps_the_battery_within_its_terminal_limit(battery, limit_w, start_kph):
+    # catches: a terminal limit not imposed (the car would take the motor's 5 kW off the
+    # line), a plan that asks the pack for more than any current gives (NaN, or a check
+    # that lets it pass)
+    route = Route.from_arrays(np.array([0.0, 3000.0]), np.full(2, 100.0))
+    scenario = make_scenario(
+        battery={"capacity_wh": 5000.0, **battery},
+        solar={"model": "constant", "power_w": 0.0},
+        race={"initial_speed_kph": start_kph, "final_speed_kph": "free", "max_speed_kph": 130.0},
+    )
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=100.0))
+    assert_consistent(plan, scenario, route)
+    terminal = plan_terminal_power(scenario, plan)
+    print(f"\nlargest terminal power {np.max(terminal):.2f} W against {limit_w:.2f} W; "
+          f"wheel power {np.max(plan.drive_force_n * plan.speed_mps):.1f} W")
+    assert np.max(terminal) <= limit_w * (1.0 + 1e-6)
+    # the limit binds: without it the car would draw the motor's 5 kW / 0.9
+    assert np.max(terminal) >= 0.999 * limit_w

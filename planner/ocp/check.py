@@ -197,8 +197,8 @@ def refuse_broken_limits(car, plans, check: RaceCheck, floor_j: float, accuracy:
         problems.append("the plan runs the battery below its floor")
     excess = max(run.terminal_limit_excess for run in check.runs)
     if excess > TERMINAL_LIMIT_TOLERANCE:
-        what = "beyond V_oc^2 / 4R, which no current gives" if not np.isfinite(excess) else f"{excess:.2%} beyond its limit"
-        problems.append(f"driven again, the plan asks the battery for a terminal power {what}")
+        problems.append(f"driven again, the plan asks the battery for a terminal power {excess:.2%} beyond its limit "
+                        "(discharge, charge, or V_oc^2 / 4R, which no current exceeds)")
     if accuracy and check.floor_dip > RESIMULATION_TOLERANCE:
         problems.append("driven again, the plan runs the battery below its floor between nodes")
     if problems:

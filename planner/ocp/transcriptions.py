@@ -327,7 +327,7 @@ def _node_powers(model: VehicleModel, speed, drive, regen, energy, bus_reference
     """Terminal and chemical power [W] at one point of an interval (losses only)."""
     bus = model.car.aux_power_w - model.temperature_corrected_sun(model.car.aux_power_w - bus_reference, air_speed)
     terminal = model.traction_power(speed, drive, regen) + bus
-    return terminal, model.chemical_power(terminal, energy)
+    return terminal, model.chemical_power(terminal, energy, guarded=True)
 
 
 def _terminal_output(model: VehicleModel, terminals, energies):
@@ -449,7 +449,7 @@ def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: 
         # the mean of the two node energies
         def chemical(speed, u, dist, clock_, head, energy_):
             terminal = model.terminal_power(speed, u[0], u[1], dist, clock_, head)
-            return terminal, model.chemical_power(terminal, energy_)
+            return terminal, model.chemical_power(terminal, energy_, guarded=True)
 
         em_guess = 0.5 * (ea + eb)
         (pt_a, pc_a), (pt_m, pc_m), (pt_b, pc_b) = (
