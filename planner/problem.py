@@ -8,6 +8,9 @@ States
            ``de/ds = (F_drive - F_regen - F_brake - D - R - W_x) / M_e``  (eq. 2.18 over ds)
     ``E``  battery energy [J]:
            ``dE/ds = -(F_drive / eta_d - F_regen eta_r) - (P_aux - P_sun(s, t)) / v``
+           with the car's losses (``[motor]``, the pack's resistance, the array's
+           temperature): ``dE/dt = -P_chem(P_terminal, E)``, the terminal power
+           ``P_traction(v, F) + P_aux - P_sun(s, t, v)`` (:class:`VehicleModel`)
     ``t``  clock time since the start [s]: ``dt/ds = 1 / v``
 
 Controls (each sign-bounded, so the battery power is smooth without max/min)

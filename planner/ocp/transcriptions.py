@@ -9,7 +9,9 @@ same interface, so every race (one stretch or many days) is built by one builder
     ``e = v^2/2`` is linear in ``s`` within an interval, so the time over it is exactly
     ``2 ds / (v_k + v_{k+1})``, finite from a standing start.  The battery integrates
     traction energy per metre exactly for the held force, and the bus power (aux minus
-    sun) by the trapezoidal rule in time.  Node controls would let the rule see only the
+    sun) by the trapezoidal rule in time; with the car's losses, the battery's chemical
+    power at the two nodes (the held force at the node speeds) by the trapezoidal rule in
+    time, the terminal power bounded at both ends.  Node controls would let the rule see only the
     mean of two neighbours, an odd-even freedom (drive at one node, brake at the next)
     that wastes energy unseen.
 :class:`HermiteSimpson`
@@ -361,6 +363,13 @@ def trapezoidal_interval(model: VehicleModel, scales: Scales, with_heading: bool
     [rad], heading [deg])`` at both ends, environment rows ``(P_aux - P_sun [W], wind east,
     north [m s^-1])`` at both ends, the mean grade [rad].  Outputs: the scaled defects and
     the drive power at both ends [W].
+
+    With the car's losses (:attr:`VehicleModel.has_losses`) the battery row is
+    ``E_b - E_a = -dt (P_chem,a + P_chem,b) / 2``, the chemical power at each node from
+    the terminal power (traction at the held force and the node speed, aux, the sun at
+    25 degC cells in the environment row corrected at the node's air speed), and two
+    outputs follow: the terminal power and its headroom to ``V_oc^2 / 4R`` at both ends
+    (2 x 2) [W], and the energy the row draws [J].
     """
     car = model.car
     a, b, u = ca.SX.sym("states_a", 3), ca.SX.sym("states_b", 3), ca.SX.sym("controls", 3)
@@ -412,7 +421,10 @@ def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: 
     starts or ends at rest (``at_rest``) integrates ``t`` and ``E`` over its two halves
     with the exact constant-acceleration time ``2 h / (v + v')``.
     Outputs: the scaled defects, the drive power at its three points [W], the overlap
-    [N^2 m] and the battery energy at the midpoint [J].
+    [N^2 m] and the battery energy at the midpoint [J]; with the car's losses the battery
+    integrates the chemical power with Simpson's weights (``ds/6 (P_a/v_a + 4 P_m/v_m +
+    P_b/v_b)``, over the two halves in time at rest) and a fifth output gives the
+    terminal power and its headroom to ``V_oc^2 / 4R`` at the three points (2 x 3) [W].
     """
     car = model.car
     a, b = ca.SX.sym("states_a", 3), ca.SX.sym("states_b", 3)
