@@ -533,9 +533,11 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
         return np.sqrt(np.maximum(2.0 * kinetic / mass_e, 0.0))
 
     losses = has_losses(scenario)
-    plan_energy = np.asarray(plan.energy_j, dtype=float)
-    if not plan_has_interval_controls(plan):
-        plan_energy = plan_energy[::2]
+    if losses:
+        # each segment's open-circuit voltage from the plan's energy at its start
+        plan_energy = np.asarray(plan.energy_j, dtype=float)
+        if not plan_has_interval_controls(plan):
+            plan_energy = plan_energy[::2]
     blocks = 4 if losses else 3
 
     def rates(_, y):
