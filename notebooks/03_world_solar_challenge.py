@@ -163,3 +163,62 @@ for ax in (soc_ax, speed_ax, sun_ax):
     ax.grid(True, alpha=0.3)
 soc_ax.set_title("World Solar Challenge plan: charge, speed and sun, day by day", fontsize=10)
 show(figure)
+
+# %% [markdown]
+# ## What each of the car's losses does to the plan
+#
+# `routes/wsc_losses.toml` is the same race and car with the losses teams model (its
+# comments cite the values): a motor loss model in place of the 95 % / 80 % efficiencies,
+# the pack behind its internal resistance, and an array that loses efficiency as it warms.
+# Each loss is taken out in turn and the race planned again, at 10 km steps so that the
+# five plans take about a minute (the arrival moves by about 1e-5 from the 2 km mesh).
+
+# %%
+import tomllib
+
+losses_path = ROOT / "routes" / "wsc_losses.toml"
+with open(losses_path, "rb") as stream:
+    with_losses = tomllib.load(stream)
+with_losses["route"]["step_m"] = 10_000.0
+MOTOR_KEYS = {"drive_efficiency": 0.95, "regen_efficiency": 0.80}
+BATTERY_KEYS = ("open_circuit_voltage_v", "internal_resistance_ohm", "max_discharge_power_w", "max_charge_power_w")
+ARRAY_KEYS = ("temperature_coefficient_per_k", "cell_temperature_model", "u0_w_per_m2k", "u1_w_s_per_m3k")
+
+
+def without(data, loss):
+    """The scenario with one loss taken out (or all of them)."""
+    data = {section: dict(table) for section, table in data.items()}
+    if loss in ("motor", "all"):
+        data.pop("motor", None)
+        data["car"].update(MOTOR_KEYS)
+    if loss in ("battery", "all"):
+        for key in BATTERY_KEYS:
+            data["battery"].pop(key, None)
+    if loss in ("array", "all"):
+        for key in ARRAY_KEYS:
+            data["solar"].pop(key, None)
+        data.get("environment", {}).pop("air_temperature_k", None)  # the cells' air, here alone
+    return data
+
+
+plans = {}
+for name, data in [("all losses", with_losses), ("no motor losses", without(with_losses, "motor")),
+                   ("no pack resistance", without(with_losses, "battery")),
+                   ("cool array", without(with_losses, "array")), ("none", without(with_losses, "all"))]:
+    plans[name] = planner.Race.from_dict(data, source=losses_path).solve()
+reference = plans["none"].total_time_s
+for name, one in plans.items():
+    print(f"{name:20s} {one.total_time_s / 3600:8.3f} h  ({(one.total_time_s - reference) / 60:+7.1f} min against none)")
+
+# %%
+figure = Figure(figsize=(11, 4), layout="constrained")
+ax = figure.subplots()
+for name in ("none", "all losses"):
+    one = plans[name]
+    ax.plot(one.distance_m / 1000.0, 3.6 * one.speed_mps, lw=0.8, label=name)
+ax.set_xlabel("distance from Darwin [km]")
+ax.set_ylabel("speed [km/h]")
+ax.set_title("The plan with and without the car's losses (10 km steps)", fontsize=10)
+ax.legend(fontsize=8)
+ax.grid(True, alpha=0.3)
+show(figure)
