@@ -197,7 +197,8 @@ def build_race_nlp(
         charge = link_charge(ctx, event, before.t1, s1)
         program.constrain(after.e0 - before.e1 - charge, scales.energy_j, -np.inf, 0.0)
         spilled = spilled + (before.e1 + charge - after.e0)
-    if ctx.final_speed == "initial":
+    if ctx.final_speed == "initial" and ctx.initial_speed_mps is None:
+        # a lap from a free start speed (a fixed one fixes the finish's, capped by its limit)
         program.constrain(ends[-1].v1 - ends[0].v0, scales.speed_mps)
     # Arrival time, plus a price on driving and braking at once (zero on every plan that
     # does not do both, so it leaves the minimum-time optimum alone and removes the

@@ -575,8 +575,10 @@ def phase_boundary(ctx: RaceContext, phase_index: int, count: int, time_s: float
     first, last = phase_index == 0, phase_index == count - 1
     initial = ctx.initial_speed_mps if first else 0.0
     final = ctx.final_speed if last else 0.0
-    if last and ctx.final_speed == "initial" and not first:
-        final = None  # a lap over several phases: the race joins the two ends
+    if final == "initial" and ctx.initial_speed_mps is not None:
+        final = float(ctx.initial_speed_mps)  # a lap from a fixed start speed: that speed (or the limit there)
+    elif final == "initial" and not first:
+        final = None  # a lap over several phases from a free start: the race joins the two ends
     return Boundary(
         initial_speed_mps=initial,
         final_speed=final,
