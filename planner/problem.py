@@ -30,7 +30,7 @@ Objective
     so a plan never does both even where energy is plentiful (:data:`OVERLAP_PENALTY`).
 
 The transcription into a nonlinear program is a separate choice
-(:mod:`planner.transcription`).
+(:mod:`planner.ocp.transcriptions`).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Multi-day racing (planner.multiday): driving windows, nights, control stops.
+"""Races in days (the one core, planner.ocp): driving windows, nights, control stops.
 
 The synthetic races run on a flat road under a stand-in sun whose power while driving is
 constant and which, parked, charges only between sunrise and sunset (06:30 to 18:30 on
