@@ -75,9 +75,7 @@ def race_context(scenario: Scenario, route, options: SolveOptions, horizon_s: fl
     """The race's context: its models (the given ones, or the scenario's to ``horizon_s``)."""
     own_solar, own_wind = (None, None) if solar_model and wind_model else models_for(scenario, route, horizon_s)
     model = VehicleModel(scenario, solar_model or own_solar, wind_model or own_wind)
-    ctx = RaceContext.create(scenario, route, model, options.step_m or scenario.route.step_m, horizon_s)
-    ctx.options = options
-    return ctx
+    return RaceContext.create(scenario, route, model, options.step_m or scenario.route.step_m, horizon_s, options)
 
 
 def circuit_laps(scenario: Scenario, lap) -> int:

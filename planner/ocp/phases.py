@@ -407,8 +407,8 @@ class RaceContext:
     _splines: RouteSplines | None = field(default=None, repr=False)
 
     @classmethod
-    def create(cls, scenario, route, model: VehicleModel, step_m: float, horizon_s: float) -> "RaceContext":
-        """The context of a scenario on a route with its models."""
+    def create(cls, scenario, route, model: VehicleModel, step_m: float, horizon_s: float, options=None) -> "RaceContext":
+        """The context of a scenario on a route with its models and the driver's options."""
         clock = RaceClock.from_race(scenario.race)
         label = scenario.source or "scenario"
         if clock.window_s is not None and (clock.start is None or clock.start.utcoffset() is None):
@@ -448,6 +448,7 @@ class RaceContext:
             min_speed_mps=float(scenario.race.min_speed_kph) / 3.6,
             horizon_s=horizon_s,
             end_s=None if scenario.race.objective != "distance" else (scenario.race.end - scenario.race.start).total_seconds(),
+            options=options,
         )
 
     @property
