@@ -208,8 +208,8 @@ class OpenCircuitVoltage:
 # --------------------------------------------------------------------------------------
 # Motor and controller
 # --------------------------------------------------------------------------------------
-def motor_loss(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss):
-    """Motor and controller loss ``P_loss = c0 + c1 V + c2 V^2 + k F^2`` [W], while moving.
+def motor_loss(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss, force_loss=0.0):
+    """Motor and controller loss ``P_loss = c0 + c1 V + c2 V^2 + k F^2 + c_F |F|`` [W], while moving.
 
     ``c0`` covers the controller's own draw and the motor's idle losses, ``c1 V`` and
     ``c2 V^2`` the iron (hysteresis, eddy-current) and windage losses, ``k F^2`` the copper
@@ -229,16 +229,21 @@ def motor_loss(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss
         c2 [W per (m s^-1)^2]
     force2_loss : float
         k [W N^-2]
+    force_loss : float
+        c_F, the power stage's conduction losses [W N^-1]; only a fitted map gives it
+        (``force`` must then be of one sign: the NLP's drive and regeneration forces are)
 
     Returns
     -------
     P_loss : float or array or CasADi
         [W]
     """
-    return constant_loss + speed_loss * speed + speed2_loss * speed * speed + force2_loss * force * force
+    # a number 0 leaves the expression as it was without the term
+    conduction = 0.0 if isinstance(force_loss, (int, float)) and force_loss == 0.0 else force_loss * m.fabs(force)
+    return constant_loss + speed_loss * speed + speed2_loss * speed * speed + force2_loss * force * force + conduction
 
 
-def motor_drive_power(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss):
+def motor_drive_power(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss, force_loss=0.0):
     """Electrical power the motor draws from the bus while driving, ``F V + P_loss`` [W].
 
     Parameters
@@ -247,8 +252,8 @@ def motor_drive_power(speed, force, constant_loss, speed_loss, speed2_loss, forc
         V [m s^-1]
     force : float or array or CasADi
         drive force at the wheel, >= 0 [N]
-    constant_loss, speed_loss, speed2_loss, force2_loss : float
-        c0 [W], c1 [W per m s^-1], c2 [W per (m s^-1)^2], k [W N^-2]
+    constant_loss, speed_loss, speed2_loss, force2_loss, force_loss : float
+        c0 [W], c1 [W per m s^-1], c2 [W per (m s^-1)^2], k [W N^-2], c_F [W N^-1]
         (:func:`motor_loss`)
 
     Returns
@@ -256,10 +261,10 @@ def motor_drive_power(speed, force, constant_loss, speed_loss, speed2_loss, forc
     P_drive : float or array or CasADi
         [W]
     """
-    return force * speed + motor_loss(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss)
+    return force * speed + motor_loss(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss, force_loss)
 
 
-def motor_regen_power(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss):
+def motor_regen_power(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss, force_loss=0.0):
     """Electrical power the motor gives the bus while regenerating, ``F V - P_loss``,
     never below 0 [W].
 
@@ -274,8 +279,8 @@ def motor_regen_power(speed, force, constant_loss, speed_loss, speed2_loss, forc
         V [m s^-1]
     force : float or array or CasADi
         braking force the motor takes at the wheel, >= 0 [N]
-    constant_loss, speed_loss, speed2_loss, force2_loss : float
-        c0 [W], c1 [W per m s^-1], c2 [W per (m s^-1)^2], k [W N^-2]
+    constant_loss, speed_loss, speed2_loss, force2_loss, force_loss : float
+        c0 [W], c1 [W per m s^-1], c2 [W per (m s^-1)^2], k [W N^-2], c_F [W N^-1]
         (:func:`motor_loss`)
 
     Returns
@@ -283,11 +288,11 @@ def motor_regen_power(speed, force, constant_loss, speed_loss, speed2_loss, forc
     P_regen : float or array or CasADi
         [W], > 0
     """
-    net = force * speed - motor_loss(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss)
+    net = force * speed - motor_loss(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss, force_loss)
     return 0.5 * (net + m.sqrt(net * net + REGEN_FLOOR_SMOOTHING_W**2))
 
 
-def motor_efficiency(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss):
+def motor_efficiency(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss, force_loss=0.0):
     """Efficiency the loss model implies at wheel speed V and signed wheel force F [-].
 
     Driving (``F > 0``): ``F V / (F V + P_loss)``; regenerating (``F < 0``):
@@ -300,8 +305,8 @@ def motor_efficiency(speed, force, constant_loss, speed_loss, speed2_loss, force
         V, > 0 [m s^-1]
     force : float or array or CasADi
         F, positive driving, negative braking with the motor [N]
-    constant_loss, speed_loss, speed2_loss, force2_loss : float
-        c0 [W], c1 [W per m s^-1], c2 [W per (m s^-1)^2], k [W N^-2]
+    constant_loss, speed_loss, speed2_loss, force2_loss, force_loss : float
+        c0 [W], c1 [W per m s^-1], c2 [W per (m s^-1)^2], k [W N^-2], c_F [W N^-1]
         (:func:`motor_loss`)
 
     Returns
@@ -309,7 +314,7 @@ def motor_efficiency(speed, force, constant_loss, speed_loss, speed2_loss, force
     eta : float or array or CasADi
         [-]
     """
-    loss = motor_loss(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss)
+    loss = motor_loss(speed, force, constant_loss, speed_loss, speed2_loss, force2_loss, force_loss)
     wheel = force * speed
     delivered = _where(wheel > 0.0, wheel, -wheel - loss)
     delivered = _where(delivered > 0.0, delivered, 0.0 * delivered)
@@ -397,3 +402,77 @@ def array_efficiency_at_temperature(
         [-]
     """
     return reference_efficiency * (1.0 + temperature_coefficient * (cell_temperature - reference_temperature))
+
+
+# --------------------------------------------------------------------------------------
+# Motor efficiency map: reduced to the loss model by least squares
+# --------------------------------------------------------------------------------------
+def map_loss_power(speed, force, efficiency):
+    """Loss power [W] an efficiency map states at a point.
+
+    Driving (``F > 0``) the bus gives ``F V / eta``, so the loss is ``F V (1 / eta - 1)``;
+    regenerating (``F < 0``) the bus gets ``eta |F| V``, so the loss is ``|F| V (1 - eta)``.
+
+    Parameters
+    ----------
+    speed : array
+        V, > 0 [m s^-1]
+    force : array
+        F at the wheel, non-zero, negative regenerating [N]
+    efficiency : array
+        eta in (0, 1] [-]
+
+    Returns
+    -------
+    P_loss : array
+        [W]
+    """
+    speed, force, efficiency = (np.asarray(x, dtype=float) for x in (speed, force, efficiency))
+    wheel = np.abs(force) * speed
+    return np.where(force > 0.0, wheel * (1.0 / efficiency - 1.0), wheel * (1.0 - efficiency))
+
+
+def fit_motor_losses(speed, force, efficiency):
+    """The loss model's coefficients closest to an efficiency map, and how close they are.
+
+    The map's loss powers (:func:`map_loss_power`) are fitted by non-negative least squares
+    with ``c0 + c1 V + c2 V^2 + k F^2 + c_F |F|`` (:func:`motor_loss`): the controller's
+    draw, iron and windage, copper losses, and the power stage's conduction losses (its
+    voltage drop times a current that follows the torque).  Each point's residual is
+    weighed by the bus power there, so the fit minimises the error in efficiency rather
+    than in watts, which would favour the map's high-power corner over the cruise.  The
+    fit is the map made smooth for the optimiser: a polynomial has derivatives
+    everywhere, extrapolates to no load (where a map's efficiency is undefined) by its
+    physics, and never oscillates between the map's points as an interpolating spline may.
+
+    Parameters
+    ----------
+    speed, force, efficiency : array
+        the map's points: V [m s^-1], F [N] (negative = regenerating), eta [-]
+
+    Returns
+    -------
+    coefficients : tuple of float
+        c0 [W], c1 [W per m s^-1], c2 [W per (m s^-1)^2], k [W N^-2], c_F [W N^-1]
+    rms_loss_error : float
+        root-mean-square of the fitted minus the map's loss power [W]
+    worst_efficiency_error : float
+        largest |fitted - map| efficiency over the points [-]
+    """
+    from scipy.optimize import nnls
+
+    speed, force, efficiency = (np.asarray(x, dtype=float).ravel() for x in (speed, force, efficiency))
+    target = map_loss_power(speed, force, efficiency)
+    wheel = np.abs(force) * speed
+    bus = np.where(force > 0.0, wheel + target, wheel)
+    design = np.column_stack([np.ones_like(speed), speed, speed * speed, force * force, np.abs(force)])
+    weighted = design / bus[:, None]
+    # columns scaled to unit norm so that the solver weighs W and W/N^2 alike
+    norms = np.linalg.norm(weighted, axis=0)
+    scaled, _ = nnls(weighted / norms, target / bus)
+    coefficients = tuple(float(c) for c in scaled / norms)
+    fitted = design @ np.asarray(coefficients)
+    fitted_efficiency = np.where(force > 0.0, wheel / (wheel + fitted), 1.0 - fitted / wheel)
+    rms = float(np.sqrt(np.mean((fitted - target) ** 2)))
+    worst = float(np.max(np.abs(fitted_efficiency - efficiency)))
+    return coefficients, rms, worst

@@ -38,6 +38,7 @@ arctan = _unary(np.arctan, ca.atan)
 arcsin = _unary(np.arcsin, ca.asin)
 sqrt = _unary(np.sqrt, ca.sqrt)
 exp = _unary(np.exp, ca.exp)
+fabs = _unary(np.abs, ca.fabs)
 
 
 def arctan2(y, x):

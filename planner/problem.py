@@ -276,15 +276,15 @@ class VehicleModel:
         )
 
     def motor_loss_power(self, speed, drive, regen):
-        """Power the motor and controller lose [W]: ``c0 + c1 V + c2 V^2 + k F_d^2`` (all of
-        it from the battery) plus the copper losses ``k F_r^2`` while regenerating (from the
+        """Power the motor and controller lose [W]: ``c0 + c1 V + c2 V^2 + k F_d^2 + c_F F_d``
+        (all of it from the battery) plus ``k F_r^2 + c_F F_r`` while regenerating (from the
         braking work); 0 without the loss model."""
         if not self.has_motor_losses:
             return 0.0 * speed
         motor = self.motor
         base = losses.motor_loss(speed, drive, motor.constant_loss_w, motor.speed_loss_w_s_per_m,
-                                 motor.speed2_loss_w_s2_per_m2, motor.force2_loss_w_per_n2)
-        return base + motor.force2_loss_w_per_n2 * regen * regen
+                                 motor.speed2_loss_w_s2_per_m2, motor.force2_loss_w_per_n2, motor.force_loss_w_per_n)
+        return base + (motor.force2_loss_w_per_n2 * regen + motor.force_loss_w_per_n) * regen
 
     def traction_power(self, speed, drive, regen):
         """Electrical power the motor draws from the bus [W] (negative = gives it back).
@@ -303,10 +303,10 @@ class VehicleModel:
         motor = self.motor
         k = motor.force2_loss_w_per_n2
         drawn = losses.motor_drive_power(speed, drive, motor.constant_loss_w, motor.speed_loss_w_s_per_m,
-                                         motor.speed2_loss_w_s2_per_m2, k)
+                                         motor.speed2_loss_w_s2_per_m2, k, motor.force_loss_w_per_n)
         if car.max_regen_force_n <= 0.0:
             return drawn
-        headroom = speed - k * regen
+        headroom = speed - k * regen - motor.force_loss_w_per_n
         floored = 0.5 * (headroom + mathops.sqrt(headroom * headroom + REGEN_HEADROOM_SMOOTHING**2))
         return drawn - regen * floored
 

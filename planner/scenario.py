@@ -97,6 +97,7 @@ from typing import Any, NoReturn
 
 from .errors import InputError
 from .limits import top_speed_bound_mps
+from .motor_map import MAP_FIT_WARNING, MotorMapFit, read_motor_map
 from .physics import STANDARD_GRAVITY, air_density
 from .route import builtin_route_names, find_builtin_route
 from .text import readable
@@ -199,6 +200,9 @@ class Motor:
     speed_loss_w_s_per_m: float = 0.0     # c1 [W per m s^-1]
     speed2_loss_w_s2_per_m2: float = 0.0  # c2 [W per (m s^-1)^2]
     force2_loss_w_per_n2: float = 0.0     # k [W N^-2]
+    force_loss_w_per_n: float = 0.0       # c_F [W N^-1], conduction losses: only a map's fit gives it
+    file: Path | None = None              # model = "map": the efficiency map
+    map_fit: MotorMapFit | None = None    # model = "map": the fit that gave c0..k
 
 
 #: Air temperature for the cells when environment.air_temperature_k is not given [K].
@@ -1041,11 +1045,15 @@ def _build_motor(reader: _Reader, raw: dict[str, dict], values: dict[str, Any], 
     if "model" not in values:
         reader.fail('[motor] is given without motor.model; give model = "losses" (with its loss coefficients)')
     if values["model"] == "map":
-        reader.fail(
-            f'{reader.name("motor.model", raw["motor"]["model"])} is not supported yet; '
-            'give model = "losses" with the loss coefficients a fit of the map gives'
-        )
-    if "file" in values:
+        given = [key for key in raw["motor"] if key not in ("model", "file")]
+        if given:
+            reader.fail(
+                f"{reader.name(f'motor.{given[0]}', raw['motor'][given[0]])} does not apply with "
+                'model = "map", whose file gives the losses; remove it'
+            )
+        if "file" not in values:
+            reader.fail('motor.model = "map" needs motor.file, a CSV of speed_mps, force_n and efficiency')
+    elif "file" in values:
         reader.fail(f'{reader.name("motor.file", raw["motor"]["file"])} applies only to model = "map"; remove it')
     for key in ("drive_efficiency", "regen_efficiency"):
         if key in raw["car"]:
@@ -1053,6 +1061,11 @@ def _build_motor(reader: _Reader, raw: dict[str, dict], values: dict[str, Any], 
                 f"{reader.name(f'car.{key}', raw['car'][key])} does not apply with [motor], "
                 "whose loss model gives the motor's efficiency; remove it"
             )
+    if values["model"] == "map":
+        fit = read_motor_map(values["file"])
+        c0, c1, c2, k, c_f = fit.coefficients
+        return Motor(model="map", constant_loss_w=c0, speed_loss_w_s_per_m=c1, speed2_loss_w_s2_per_m2=c2,
+                     force2_loss_w_per_n2=k, force_loss_w_per_n=c_f, file=values["file"], map_fit=fit)
     return Motor(**values)
 
 
@@ -1060,7 +1073,8 @@ def _nominal_efficiencies(car_values: dict[str, Any], motor: Motor) -> None:
     """The loss model's efficiencies at 60 km/h and 40 N, as the car's, for first guesses only."""
     from .losses import motor_efficiency
 
-    coefficients = (motor.constant_loss_w, motor.speed_loss_w_s_per_m, motor.speed2_loss_w_s2_per_m2, motor.force2_loss_w_per_n2)
+    coefficients = (motor.constant_loss_w, motor.speed_loss_w_s_per_m, motor.speed2_loss_w_s2_per_m2,
+                    motor.force2_loss_w_per_n2, motor.force_loss_w_per_n)
     speed, force = 60.0 / 3.6, 40.0
     car_values["drive_efficiency"] = max(float(motor_efficiency(speed, force, *coefficients)), 0.05)
     regen_on = car_values.get("max_regen_force_n", 0.0) > 0.0
@@ -1553,10 +1567,25 @@ def _describe_losses(scenario: Scenario, mark: _Marks) -> list[str]:
     lines = []
     motor = scenario.motor
     if motor is not None:
-        c = (motor.constant_loss_w, motor.speed_loss_w_s_per_m, motor.speed2_loss_w_s2_per_m2, motor.force2_loss_w_per_n2)
+        c = (motor.constant_loss_w, motor.speed_loss_w_s_per_m, motor.speed2_loss_w_s2_per_m2,
+             motor.force2_loss_w_per_n2, motor.force_loss_w_per_n)
+        fit = motor.map_fit
+        if fit is not None:
+            lines.append(
+                f"motor: map {fit.file} ({fit.points} points) fitted by least squares: loss power "
+                f"{_number_text(fit.rms_loss_error_w)} W rms off the map, efficiency at most "
+                f"{fit.worst_efficiency_error * 100:.2f} points off"
+            )
+            if fit.worst_efficiency_error > MAP_FIT_WARNING:
+                lines.append(
+                    f"motor: warning: the loss model follows this map only within "
+                    f"{fit.worst_efficiency_error * 100:.2f} efficiency points; plans use the fit"
+                )
         lines.append(
             f"motor: losses {_number_text(c[0])} W + {_number_text(c[1])} W s/m V + {_number_text(c[2])} W s^2/m^2 V^2 "
-            f"+ {_number_text(c[3])} W/N^2 F^2 while moving"
+            f"+ {_number_text(c[3])} W/N^2 F^2"
+            + (f" + {_number_text(c[4])} W/N |F|" if c[4] else "")
+            + " while moving"
         )
         points = []
         for kph, force in ((60.0, 20.0), (80.0, 60.0)):

@@ -155,13 +155,14 @@ def chemical_power(scenario, terminal, soc):
 
 def traction_power(scenario, speed, drive, regen):
     """Electrical power of the motor [W]: the constant efficiencies, or with [motor]
-    ``F_d V + c0 + c1 V + c2 V^2 + k F_d^2`` less the regenerated ``max(F_r V - k F_r^2, 0)``."""
+    ``F_d V + c0 + c1 V + c2 V^2 + k F_d^2 + c_F F_d`` less the regenerated
+    ``max(F_r V - k F_r^2 - c_F F_r, 0)`` (c_F only from a fitted map)."""
     car, motor = scenario.car, getattr(scenario, "motor", None)
     if motor is None:
         return drive * speed / car.drive_efficiency - regen * speed * car.regen_efficiency
-    k = motor.force2_loss_w_per_n2
+    k, c_f = motor.force2_loss_w_per_n2, motor.force_loss_w_per_n
     base = motor.constant_loss_w + motor.speed_loss_w_s_per_m * speed + motor.speed2_loss_w_s2_per_m2 * speed**2
-    return drive * speed + base + k * drive**2 - np.maximum(regen * speed - k * regen**2, 0.0)
+    return drive * speed + base + k * drive**2 + c_f * drive - np.maximum(regen * speed - k * regen**2 - c_f * regen, 0.0)
 
 
 def sun_power(scenario, reference_w, speed):

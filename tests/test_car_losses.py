@@ -78,7 +78,10 @@ BAD_INPUTS = [
      r"battery\.max_discharge_power_w = 0 is outside \(0, 100000000\] W"),
     ("drive_efficiency = 0.9", "max_charge_power_w = -1", CONSTANT_SUN, "",
      r"battery\.max_charge_power_w = -1 is outside"),
-    ("", "", CONSTANT_SUN, '[motor]\nmodel = "map"', r'motor\.model = "map" is not supported yet'),
+    ("", "", CONSTANT_SUN, '[motor]\nmodel = "map"', r'motor\.model = "map" needs motor\.file'),
+    ("", "", CONSTANT_SUN, '[motor]\nmodel = "map"\nfile = "losses.toml"\nconstant_loss_w = 3',
+     r'motor\.constant_loss_w = 3 does not apply with model = "map"'),
+    ("", "", CONSTANT_SUN, '[motor]\nmodel = "map"\nfile = "absent.csv"', r'motor\.file = "absent\.csv" names .*absent\.csv, which does not exist'),
     ("", "", CONSTANT_SUN, '[motor]\nmodel = "efficient"', r'motor\.model = "efficient" is not one of "losses" or "map"'),
     ("", "", CONSTANT_SUN, "[motor]\nconstant_loss_w = 10.0", r"\[motor\] is given without motor\.model"),
     ("", "", CONSTANT_SUN, '[motor]\nmodel = "losses"\nforce2_loss_w_per_n2 = -1e-4',
@@ -136,7 +139,7 @@ def test_motor_makes_drive_efficiency_optional_and_check_prints_the_loss_model(t
         assert f"{0.1 * current**2:.4g} W at {power / 1000:g} kW" in out, out
 
 
-def test_map_is_refused_and_keys_absent_change_nothing(tmp_path):
+def test_keys_absent_change_nothing(tmp_path):
     # catches: a new key that changes a scenario where it is absent (every default must
     # leave today's car: no motor, no resistance, no temperature, unbounded terminals)
     scenario = load_scenario(write_scenario(tmp_path))
@@ -411,3 +414,129 @@ def test_without_loss_keys_the_battery_row_is_the_constant_efficiency_one():
         ds = sb - sa
         row = (eb - ea) + ds * (drive / 0.9 - regen * 0.7) + (tb - ta) * 0.5 * (bus_a + bus_b)
         assert float(defects[2]) == pytest.approx(row / (ds * scales.force_n / 0.9), rel=1e-12, abs=1e-12)
+
+
+# --------------------------------------------------------------------------------------
+# 6. An efficiency map, made smooth by fitting the loss model to it
+# --------------------------------------------------------------------------------------
+def write_map(path: Path, loss_of, speeds, forces, noise=0.0, seed=0) -> Path:
+    """A map CSV of the efficiency a loss function ``loss_of(V, F) [W]`` gives on a grid,
+    written from the definitions (driving F V / (F V + P_loss), regenerating
+    1 - P_loss / (|F| V)), with optional Gaussian noise in efficiency points."""
+    rng = np.random.default_rng(seed)
+    rows = ["# wheel speed, wheel force, efficiency", "speed_mps,force_n,efficiency"]
+    for v in speeds:
+        for f in forces:
+            loss, wheel = loss_of(v, f), abs(f) * v
+            eta = wheel / (wheel + loss) if f > 0 else 1.0 - loss / wheel
+            eta = eta + noise * rng.standard_normal()
+            if 0.2 < eta < 1.0:
+                rows.append(f"{v:.6g},{f:.6g},{eta:.9f}")
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def model_loss(v, f, c=MOTOR_LOSSES):
+    return (c["constant_loss_w"] + c["speed_loss_w_s_per_m"] * v + c["speed2_loss_w_s2_per_m2"] * v**2
+            + c["force2_loss_w_per_n2"] * f**2)
+
+
+def measured_loss(v, f):
+    """A motor outside the fitted family: iron losses as V^1.3 (hysteresis and eddy
+    currents mixed, where the family has V and V^2), copper and a power stage's
+    conduction loss proportional to the current [W]."""
+    return 11.0 + 0.25 * v**1.3 + 0.012 * v**2 + 4.5e-4 * f**2 + 0.03 * abs(f)
+
+
+MAP_SPEEDS = np.arange(2.0, 36.0, 2.0)
+MAP_FORCES = np.r_[-np.arange(20.0, 301.0, 20.0), np.arange(10.0, 601.0, 20.0)]
+
+
+def test_map_fit_recovers_the_loss_model_it_was_sampled_from(tmp_path):
+    # catches: the map's loss power of the wrong form (1 - eta in place of 1/eta - 1
+    # driving, or the regenerating rows read as driving), a column mixed up, coefficients
+    # returned in another order than the loss model takes them
+    from planner.motor_map import read_motor_map
+
+    fit = read_motor_map(write_map(tmp_path / "map.csv", model_loss, MAP_SPEEDS, MAP_FORCES))
+    c = MOTOR_LOSSES
+    expected = (c["constant_loss_w"], c["speed_loss_w_s_per_m"], c["speed2_loss_w_s2_per_m2"], c["force2_loss_w_per_n2"], 0.0)
+    assert fit.coefficients == pytest.approx(expected, rel=1e-6, abs=1e-9)
+    assert fit.worst_efficiency_error < 1e-8
+
+
+def test_map_of_the_loss_model_plans_the_lap_of_its_energy_balance(tmp_path):
+    # catches: a map read but not used by the optimiser (the plan would be the car's
+    # nominal efficiency's), or fitted coefficients wired to the wrong loss terms
+    route = Route.from_arrays(np.array([0.0, LAP_M]), np.full(2, 100.0))
+    scenario = lap_scenario(tmp_path, motor=True)
+    scenario.motor = load_scenario(write_scenario(
+        tmp_path, car="", more=f'[motor]\nmodel = "map"\nfile = "{write_map(tmp_path / "map.csv", model_loss, MAP_SPEEDS, MAP_FORCES)}"'
+    )).motor
+    assert scenario.motor.model == "map"
+    budget = LAP_WH * J_PER_WH
+    speed = brentq(lambda v: lap_energy_j(scenario, True, False, False, v) - budget, 1.0, 35.0, xtol=1e-12, rtol=1e-14)
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=1000.0, global_guess=False))
+    assert_consistent(plan, scenario, route, time_tolerance=1e-5, energy_tolerance=1e-5, work_tolerance=1e-5)
+    expected = LAP_M / speed
+    assert abs(plan.total_time_s - expected) / expected <= CLOSED_FORM_TOLERANCE
+
+
+def test_smoothing_a_measured_map_changes_the_plans_energy_by_under_0_05_percent(tmp_path, capsys):
+    # catches: a smoothing of the map that departs from it where the plan drives
+    # (measured on this plan: a fit without the conduction term 1.1e-3 off, an unweighted
+    # fit 3.2e-4, the weighted fit 2.5e-6); the motor's energy along the plan is
+    # recomputed from the measured motor itself, not from the fit
+    map_file = write_map(tmp_path / "measured.csv", measured_loss, MAP_SPEEDS, MAP_FORCES, noise=1e-3, seed=7)
+    path = write_scenario(tmp_path, car="max_regen_force_n = 300", more=f'[motor]\nmodel = "map"\nfile = "{map_file}"')
+    assert main(["check", str(path)]) == 0
+    printed = capsys.readouterr().out
+    assert re.search(r"motor: map .*measured\.csv \(\d+ points\) fitted by least squares", printed), printed
+    scenario = load_scenario(path)
+    scenario.battery.capacity_wh, scenario.battery.final_soc = 80.0, 0.0
+    scenario.race.initial_speed_kph, scenario.race.final_speed_kph = "free", "initial"
+    route = hills()
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=100.0))
+    assert_consistent(plan, scenario, route)
+    drive, regen = plan.drive_force_n[:-1], plan.regen_force_n[:-1]
+    dt = np.diff(plan.time_s)
+
+    def motor_energy(loss_of):
+        """Traction energy of the plan's held forces at its node speeds [J] (trapezoid in time)."""
+        ends = [plan.speed_mps[:-1], plan.speed_mps[1:]]
+        power = [drive * v + loss_of(v, drive) - np.maximum(regen * v - (loss_of(v, regen) - loss_of(v, 0.0)), 0.0)
+                 for v in ends]
+        return float(np.sum(0.5 * (power[0] + power[1]) * dt))
+
+    c = scenario.motor
+    fitted = motor_energy(lambda v, f: c.constant_loss_w + c.speed_loss_w_s_per_m * v + c.speed2_loss_w_s2_per_m2 * v**2
+                          + c.force2_loss_w_per_n2 * f**2 + c.force_loss_w_per_n * np.abs(f))
+    measured = motor_energy(measured_loss)
+    print(f"\nmap fit: traction energy {fitted / J_PER_WH:.3f} Wh by the fit, {measured / J_PER_WH:.3f} Wh by the "
+          f"measured motor ({(fitted - measured) / measured:+.2e}); worst efficiency error of the fit "
+          f"{c.map_fit.worst_efficiency_error * 100:.2f} points")
+    assert np.max(drive) > 50.0 and np.max(regen) > 1.0, "the plan should drive and regenerate"
+    assert abs(fitted - measured) / measured <= 5e-4
+
+
+BAD_MAPS = [
+    ("speed_mps,force_n\n10,20\n", r"map\.csv line 1: the header needs the columns efficiency"),
+    ("speed_mps,force_n,efficiency\n10,20,93\n", r"map\.csv line 2: efficiency 93 must be in \(0, 1\] \(a fraction"),
+    ("speed_mps,force_n,efficiency\n10,0,0.9\n", r"map\.csv line 2: force_n must not be 0"),
+    ("speed_mps,force_n,efficiency\n0,20,0.9\n", r"map\.csv line 2: speed_mps must be above 0"),
+    ("speed_mps,force_n,efficiency\n10,20,high\n", r"map\.csv line 2: efficiency 'high' is not a number"),
+    ("speed_mps,force_n,efficiency\n10,20,0.9\n12,30,0.92\n", r"map\.csv: the map needs at least 5 points, found 2"),
+    ("speed_mps,force_n,efficiency\n" + "".join(f"10,{f},0.9\n" for f in (10, 20, 30, 40, 50)),
+     r"map\.csv: the map needs at least 2 speeds and 2 forces"),
+]
+
+
+@pytest.mark.parametrize("text, expected", BAD_MAPS)
+def test_bad_map_files_are_exit_2_naming_the_line(tmp_path, capsys, text, expected):
+    # catches: a map that cannot describe a motor accepted (a fit to nonsense), a
+    # traceback, a sentence without the file and line
+    (tmp_path / "map.csv").write_text(text)
+    path = write_scenario(tmp_path, car="", more='[motor]\nmodel = "map"\nfile = "map.csv"')
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(expected, err), err
