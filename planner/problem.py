@@ -102,28 +102,39 @@ def _at_least(x, low):
     return np.maximum(x, low)
 
 
-class ParkedWarmArray:
-    """A sun model whose parked power is at the still-air cell temperature.
+class ParkedArray:
+    """A sun model whose parked power is what the battery's chemistry stores.
 
-    Driving, ``power_w`` stays the sun model's own (at 25 degC cells): the car model
-    corrects it at the car's air speed.  Parked, ``stationary_power_w`` and
-    ``stationary_energy_j`` are corrected in still air.  Everything else is the sun
-    model's.
+    Driving, ``power_w`` stays the sun model's own (the car model corrects it at the car's
+    air speed).  Parked, ``stationary_power_w`` and ``stationary_energy_j`` are the
+    array's power at the still-air cell temperature, capped at the pack's
+    ``max_charge_power_w``, less the pack's resistive loss: charging at terminal power
+    ``-P``, the chemistry stores ``-V_oc I`` with ``V_oc I - R I^2 = -P``.  The charge
+    tables of stops and nights depend on the clock only, not on the state of charge, so
+    the open-circuit voltage is the lowest over the battery's allowed states: a higher
+    current, so the loss is never under-counted (exact for a constant voltage).
+    Everything else is the sun model's.
     """
 
-    def __init__(self, base, model: "VehicleModel"):
+    def __init__(self, base, model: "VehicleModel", charging_voltage=None):
         self.base = base
         self.model = model
+        self.charging_voltage = charging_voltage
 
     def __getattr__(self, name):
         return getattr(self.base, name)
 
     def stationary_power_w(self, distance_m, time_s):
-        """Parked power [W] at the still-air cell temperature."""
-        return self.model.temperature_corrected_sun(self.base.stationary_power_w(distance_m, time_s), 0.0)
+        """Parked charge into the chemistry [W]."""
+        model = self.model
+        power = model.temperature_corrected_sun(self.base.stationary_power_w(distance_m, time_s), 0.0)
+        power = np.minimum(power, model.max_charge_power_w)
+        if self.charging_voltage is None:
+            return power
+        return -losses.battery_chemical_power(-power, self.charging_voltage, model.resistance)
 
     def stationary_energy_j(self, distance_m: float, t0_s: float, t1_s: float) -> float:
-        """Parked energy [J]: the sun model's integral, of the corrected power."""
+        """Parked energy [J]: the sun model's integral, of the stored power."""
         from .solar import SolarModel
 
         return SolarModel.stationary_energy_j(self, distance_m, t0_s, t1_s)
@@ -175,8 +186,13 @@ class VehicleModel:
             self.faiman = (solar.u0_w_per_m2k, solar.u1_w_s_per_m3k)
             air = scenario.environment.air_temperature_k
             self.air_temperature = DEFAULT_AIR_TEMPERATURE_K if air is None else air
-            # parked, the still-air cell temperature (the charge at stops and nights)
-            self.solar_model = ParkedWarmArray(solar_model, self)
+        if self.has_array_temperature or self.has_resistance or np.isfinite(self.max_charge_power_w):
+            # the charge at stops and nights: still-air cells, the charge limit, the pack's loss
+            charging_voltage = None
+            if self.has_resistance:
+                states = np.linspace(battery.min_soc, battery.max_soc, 101)
+                charging_voltage = float(np.min(self.open_circuit_voltage(states)))
+            self.solar_model = ParkedArray(solar_model, self, charging_voltage)
 
     # ---- which losses the car has ---------------------------------------------------
     @property

@@ -540,3 +540,39 @@ def test_bad_map_files_are_exit_2_naming_the_line(tmp_path, capsys, text, expect
     assert main(["check", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(expected, err), err
+
+
+# --------------------------------------------------------------------------------------
+# 7. Parked charge through the pack: its charge limit and its resistance
+# --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("pack, stored_w", [
+    # 500 W capped at 300 W at the terminals; no resistance: 300 W stored
+    ({"max_charge_power_w": 300.0}, 300.0),
+    # capped at 300 W, then 120 V behind 0.5 Ohm: -V_oc I with 120 I - 0.5 I^2 = -300
+    ({"max_charge_power_w": 300.0, "open_circuit_voltage_v": 120.0, "internal_resistance_ohm": 0.5},
+     -120.0 * (120.0 - math.sqrt(120.0**2 + 4 * 0.5 * 300.0)) / (2 * 0.5)),
+], ids=["charge limit", "charge limit and resistance"])
+def test_a_stop_charges_through_the_packs_limit_and_resistance(pack, stored_w):
+    # catches: a stop's charge that passes the pack's charge limit, or that stores the
+    # terminal power without the pack's R I^2 (the stored power is written out above)
+    route = Route.from_arrays(np.array([0.0, 20_000.0]), np.full(2, 100.0))
+    scenario = make_scenario(
+        # the aux load keeps the driving charge below the limit (the array is not curtailed
+        # while driving: the limit is a constraint there); parked, no aux is drawn
+        car={"drive_efficiency": 0.9, "aux_power_w": 250.0},
+        battery={"capacity_wh": 400.0, "initial_soc": 0.5, "final_soc": 0.0, **pack},
+        solar={"model": "constant", "power_w": 500.0},
+        race={"initial_speed_kph": 0, "final_speed_kph": "free", "max_speed_kph": 100.0,
+              "control_stops": [{"distance_km": 10.0, "minutes": 30, "name": "Check"}]},
+    )
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=500.0))
+    summary = plan.summary()
+    resim = summary["resimulation"]
+    assert resim["resimulation_time_error"] <= 1e-3 and resim["resimulation_energy_error"] <= 1e-3
+    stop = summary["stops"][0]
+    assert stop["charge_available_wh"] == pytest.approx(stored_w * 1800.0 / J_PER_WH, rel=1e-9)
+    # the profile's battery across the stop (two nodes at one place) took all of it
+    at_stop = np.flatnonzero(np.diff(plan.distance_m) == 0.0)
+    assert at_stop.size == 1
+    jump = plan.energy_j[at_stop[0] + 1] - plan.energy_j[at_stop[0]]
+    assert jump == pytest.approx(stored_w * 1800.0, rel=1e-6), "the battery has room for it"
