@@ -18,6 +18,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from .errors import InfeasibleError, InputError, SolverFailure
+from .farthest import cut_scenario, farthest_by_deadline
+from .loops import plan_with_loops
 from .ocp.drive import SolveOptions, fastest_cruise, solve_context
 from .ocp.check import check_race
 from .ocp.solution import split_phases
@@ -112,17 +114,26 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
     """
     options = options or SolveOptions()
     route = route if route is not None else load_route_for(scenario)
-    if scenario.race.objective == "distance" and route.speed_limit_changes().size:
-        # the movable finish shifts every node of its phase: a limit change would leave its node
-        raise InputError(
-            f"{scenario.source or 'scenario'}: race.objective = \"distance\" is not supported yet on a route whose "
-            f"speed limit changes ({route.name or route.source} has {route.speed_limit_changes().size}); "
-            "use race.max_speed_kph for one limit"
-        )
-    if not scenario.route.loop:
-        return _solve_route(scenario, route, options, solar_model, wind_model)
+    to_finish = lambda cut, cut_route: _solve_route(cut, cut_route, options, solar_model, wind_model)
+
+    def farthest(race, along):
+        if along.speed_limit_changes().size:
+            # a movable finish shifts every node of its phase across the limit changes:
+            # races to fixed finishes instead (planner.farthest)
+            return farthest_by_deadline(race, along, to_finish)
+        return _solve_route(race, along, options, solar_model, wind_model)
+
+    if scenario.race.loops:
+        if scenario.route.loop:
+            raise InputError(f"{scenario.source or 'scenario'}: race.loops are loops of a stage's route; "
+                             "a circuit (route.loop = true) has none")
+        # the race's own cap holds everywhere: no plan is faster
+        return plan_with_loops(scenario, route, to_finish, farthest, scenario.race.max_speed_kph / 3.6)
     lap_m = route.length_m
-    relaxed = _solve_route(scenario, route.repeated(circuit_laps(scenario, route)), options, solar_model, wind_model)
+    laid_out = route.repeated(circuit_laps(scenario, route)) if scenario.route.loop else route
+    relaxed = farthest(scenario, laid_out) if scenario.race.objective == "distance" else to_finish(scenario, laid_out)
+    if not scenario.route.loop:
+        return relaxed
     distance = float(relaxed.distance_m[-1])
     relaxed.summary_extra.update({"laps": distance / lap_m, "lap_m": lap_m})
     if not scenario.race.whole_laps:
@@ -134,9 +145,7 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
         raise InfeasibleError(
             f"not one whole lap of {lap_m / 1000:.3f} km by race.end: the farthest plan drives {distance / 1000:.3f} km."
         )
-    race = replace(scenario.race, objective="time", end=None, whole_laps=False)
-    fixed = replace(scenario, race=race, route=replace(scenario.route, loop=False))
-    plan = _solve_route(fixed, route.repeated(laps), options, solar_model, wind_model)
+    plan = _solve_route(cut_scenario(scenario, laps * lap_m), route.repeated(laps), options, solar_model, wind_model)
     plan.summary_extra.update(
         {
             "laps": laps,

@@ -414,6 +414,72 @@ class Route:
             source=self.source,
         )
 
+    def section(self, start_m: float, end_m: float) -> "Route":
+        """The part of the route from ``start_m`` to ``end_m`` [m], its distance from 0.
+
+        Its first and last points take the elevation, position and limit the route has
+        there (linear between points, as everywhere); the points between stay.
+        """
+        start_m, end_m = float(start_m), float(end_m)
+        if not 0.0 <= start_m < end_m <= self.length_m:
+            raise ValueError(f"no section {start_m:.1f} m to {end_m:.1f} m of a route of {self.length_m:.1f} m")
+        inside = (self.distance_m > start_m) & (self.distance_m < end_m)
+        ends = np.array([start_m, end_m])
+
+        def cut(values):
+            if values is None:
+                return None
+            at = np.interp(ends, self.distance_m, values)
+            return np.r_[at[0], values[inside], at[1]]
+
+        limits = np.r_[self.speed_limit_at(start_m), self.speed_limit_kph[inside], self.speed_limit_at(end_m)]
+        return Route.from_arrays(
+            cut(self.distance_m) - start_m,
+            cut(self.elevation_m),
+            speed_limit_kph=limits,
+            latitude_deg=cut(self.latitude_deg),
+            longitude_deg=cut(self.longitude_deg),
+            name=self.name,
+            source=self.source,
+        )
+
+    def truncated(self, length_m: float) -> "Route":
+        """The route from its start to ``length_m`` [m] (:meth:`section`)."""
+        return self.section(0.0, length_m)
+
+    @staticmethod
+    def joined(parts, name: str | None = None) -> "Route":
+        """Routes driven one after the other, as one route.
+
+        Each part starts where the one before ends, with its own first point's values
+        (the one before loses its last point), as :meth:`repeated` lays laps; positions
+        are kept only when every part has them.
+        """
+        parts = list(parts)
+        keep_position = all(part.has_coordinates for part in parts)
+        pieces = {key: [] for key in ("distance", "elevation", "limit", "latitude", "longitude")}
+        offset = 0.0
+        for index, part in enumerate(parts):
+            last = index == len(parts) - 1
+            take = slice(None) if last else slice(None, -1)
+            pieces["distance"].append(part.distance_m[take] + offset)
+            pieces["elevation"].append(part.elevation_m[take])
+            pieces["limit"].append(part.speed_limit_kph[take])
+            if keep_position:
+                pieces["latitude"].append(part.latitude_deg[take])
+                pieces["longitude"].append(part.longitude_deg[take])
+            offset += part.length_m
+        position = lambda key: np.concatenate(pieces[key]) if keep_position else None
+        return Route.from_arrays(
+            np.concatenate(pieces["distance"]),
+            np.concatenate(pieces["elevation"]),
+            speed_limit_kph=np.concatenate(pieces["limit"]),
+            latitude_deg=position("latitude"),
+            longitude_deg=position("longitude"),
+            name=name or " + ".join(str(part.name or "route") for part in parts),
+            source=parts[0].source,
+        )
+
 
 # --------------------------------------------------------------------------------------
 # Loading files

@@ -235,6 +235,16 @@ class ControlStop:
 
 
 @dataclass
+class OptionalLoop:
+    """A loop that may be driven, up to ``max`` times, where it leaves the base route."""
+
+    at_km: float                  # where on the base route it leaves and rejoins it [km]
+    file: Path                    # its route (CSV or GPX), driven from its first point
+    max: int = 1                  # at most this many times [-]
+    name: str = ""
+
+
+@dataclass
 class Race:
     start: _dt.datetime | None = None
     initial_speed_kph: float | str = 0.0      # number or "free"
@@ -248,6 +258,7 @@ class Race:
     objective: str = "time"                   # "time" (to the finish) or "distance" (by race.end)
     end: _dt.datetime | None = None           # the deadline of a distance race
     whole_laps: bool = False                  # circuits: count only whole laps
+    loops: list[OptionalLoop] = field(default_factory=list)  # optional loops of a stage
 
 
 @dataclass
@@ -424,7 +435,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "objective": _Key("choice", choices=("time", "distance")),
         "end": _Key("start"),
         "whole_laps": _Key("bool"),
-        "loops": _Key("string"),
+        "loops": _Key("loops"),
     },
     "solver": {
         "transcription": _Key("choice", choices=_TRANSCRIPTIONS),
@@ -438,6 +449,12 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
 _STOP_KEYS: dict[str, _Key] = {
     "distance_km": _Key("number", _POSITIVE, unit="km"),
     "minutes": _Key("number", _POSITIVE, unit="min"),
+    "name": _Key("string"),
+}
+_LOOP_KEYS: dict[str, _Key] = {
+    "at_km": _Key("number", _Interval(0.0, 1e5, True, True), unit="km"),
+    "file": _Key("path"),
+    "max": _Key("integer", _Interval(1.0, 100.0, True, True)),
     "name": _Key("string"),
 }
 
@@ -730,17 +747,19 @@ def _read_window(reader: _Reader, key: str, value: Any) -> tuple[str, str]:
     return opening, closing
 
 
-def _read_stop(reader: _Reader, key: str, value: Any) -> ControlStop:
+def _check_item(reader: _Reader, key: str, value: Any, keys: dict[str, _Key], example: str, what: str) -> None:
+    """One table of a list key (a stop, a loop): a table, of known keys only."""
     if not isinstance(value, dict):
-        reader.fail(
-            f"{reader.name(key, value)} is not a table such as "
-            '{distance_km = 322, minutes = 30, name = "Katherine"}'
-        )
+        reader.fail(f"{reader.name(key, value)} is not a table such as {example}")
     for name in value:
-        if name not in _STOP_KEYS:
-            guess = _closest(str(name), list(_STOP_KEYS))
-            hint = f"; did you mean {guess}?" if guess else f"; a stop has {', '.join(_STOP_KEYS)}"
+        if name not in keys:
+            guess = _closest(str(name), list(keys))
+            hint = f"; did you mean {guess}?" if guess else f"; a {what} has {', '.join(keys)}"
             reader.fail(f"unknown key {key}.{_key_text(name)}{hint}")
+
+
+def _read_stop(reader: _Reader, key: str, value: Any) -> ControlStop:
+    _check_item(reader, key, value, _STOP_KEYS, '{distance_km = 322, minutes = 30, name = "Katherine"}', "stop")
     if "distance_km" not in value:
         reader.fail(
             f"{reader.name(key, value)} has no distance_km; "
@@ -758,6 +777,31 @@ def _read_stop(reader: _Reader, key: str, value: Any) -> ControlStop:
     if "name" in value:
         name = _read_string(reader, f"{key}.name", value["name"], allow_empty=True)
     return ControlStop(distance_km=distance, minutes=minutes, name=name)
+
+
+def _read_loop(reader: _Reader, key: str, value: Any) -> OptionalLoop:
+    _check_item(reader, key, value, _LOOP_KEYS, '{at_km = 412.0, file = "loop_a.csv", max = 3, name = "Loop A"}', "loop")
+    for needed, why in (("at_km", "where on the base route the loop leaves and rejoins it, in km"),
+                        ("file", "the loop's route file (CSV or GPX)")):
+        if needed not in value:
+            reader.fail(f"{reader.name(key, value)} has no {needed}; give {why}")
+    at = _read_number(reader, f"{key}.at_km", value["at_km"], _LOOP_KEYS["at_km"].interval, "km")
+    path = _read_path(reader, f"{key}.file", value["file"])
+    most = _read_integer(reader, f"{key}.max", value["max"], _LOOP_KEYS["max"].interval) if "max" in value else 1
+    name = _read_string(reader, f"{key}.name", value["name"]) if "name" in value else path.stem
+    return OptionalLoop(at_km=at, file=path, max=most, name=name)
+
+
+def _read_loops(reader: _Reader, key: str, value: Any) -> list[OptionalLoop]:
+    if not isinstance(value, (list, tuple)):
+        reader.fail(f"{reader.name(key, value)} is not a list of loops such as "
+                    '[{at_km = 412.0, file = "loop_a.csv", max = 3}]')
+    loops = [_read_loop(reader, f"{key}[{i}]", item) for i, item in enumerate(value)]
+    names = [loop.name for loop in loops]
+    for index, name in enumerate(names):
+        if name in names[:index]:
+            reader.fail(f"{key}[{index}] is named {name!r} like an earlier loop; each loop needs its own name")
+    return loops
 
 
 def _read_stops(reader: _Reader, key: str, value: Any) -> list[ControlStop]:
@@ -844,6 +888,8 @@ def _read_value(reader: _Reader, key: str, value: Any, spec: _Key) -> Any:
         return _read_window(reader, key, value)
     if kind == "stops":
         return _read_stops(reader, key, value)
+    if kind == "loops":
+        return _read_loops(reader, key, value)
     if kind == "yaw_table":
         return _read_yaw_table(reader, key, value)
     if kind == "voltage":
@@ -1125,9 +1171,10 @@ def _build_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, A
 
 
 def _build_race(reader: _Reader, raw: dict[str, Any], values: dict[str, Any]) -> Race:
-    if "loops" in values:
-        reader.fail("race.loops (optional loops of a stage) is not supported yet; plan the base route, or each loop as its own race")
     race = Race(**values)
+    if race.loops and race.objective != "distance":
+        reader.fail('race.loops applies to a race for distance (race.objective = "distance" with race.end): '
+                    "a race to the finish soonest never drives an optional loop")
     if race.objective == "distance" and race.end is None:
         reader.fail('race.objective = "distance" needs race.end, the deadline, such as 2024-07-20T18:00:00-05:00')
     if race.objective != "distance":

@@ -1,12 +1,15 @@
 """Write the built-in routes of this folder, so that they are reproducible.
 
-    python routes/make_synthetic_routes.py        # rewrites the four CSV files here
+    python routes/make_synthetic_routes.py        # rewrites the CSV files here
 
 - ``flat_track.csv``: 20 km of level road at 100 m, no speed limits.
 - ``hilly_road.csv``: 60 km of rolling hills, a sum of three sinusoids (formula below),
   a 100 km/h limit with a 60 km/h "town" from 20 km to 23 km.
 - ``grand_prix_circuit.csv``: a 5.0 km closed circuit for laps (Formula Sun Grand Prix
   style), 8 m of rise and fall over the lap (a sinusoid), no speed limits.
+- ``asc_stage.csv`` and ``asc_loop.csv``: an American Solar Challenge style stage, 300 km
+  of rolling road with a 3 km town at 60 km/h, and a 40 km loop that leaves and rejoins
+  it at the 150 km checkpoint (synthetic: sinusoids, no survey data).
 - ``wsc_stuart_highway.csv``: the World Solar Challenge route Darwin -> Adelaide from
   public facts (control-stop distances, town coordinates, approximate elevations).
 
@@ -210,8 +213,46 @@ def write_wsc_stuart_highway() -> None:
     (HERE / "wsc_stuart_highway.csv").write_text("\n".join(lines) + "\n")
 
 
+#: The stage: length, point spacing, town [m]; the loop: length [m]; rolling hills of each
+#: as (amplitude [m], wavelength [m], phase [rad]).
+STAGE_LENGTH_M, STAGE_STEP_M, STAGE_TOWN_M = 300_000.0, 200.0, (98_000.0, 101_000.0)
+STAGE_WAVES = ((25.0, 30_000.0, 0.3), (8.0, 7_000.0, 1.1))
+LOOP_LENGTH_M, LOOP_WAVES = 40_000.0, ((12.0, 20_000.0, 0.0),)
+
+
+def _rolling(x: float, base: float, waves) -> float:
+    return base + sum(a * math.sin(2.0 * math.pi * x / length + phase) for a, length, phase in waves)
+
+
+def write_asc_stage() -> None:
+    lines = [
+        "# American Solar Challenge style stage: 300 km of rolling road, 90 km/h with a 60 km/h town",
+        "# from 98 to 101 km. Synthetic (routes/make_synthetic_routes.py); distance only, no coordinates.",
+        "# planner: smoothing_m = 0",
+        "distance_m,elevation_m,speed_limit_kph",
+    ]
+    for i in range(int(round(STAGE_LENGTH_M / STAGE_STEP_M)) + 1):
+        x = i * STAGE_STEP_M
+        town = STAGE_TOWN_M[0] <= x < STAGE_TOWN_M[1]
+        lines.append(f"{x:.1f},{_rolling(x, 300.0, STAGE_WAVES):.3f},{60 if town else 90}")
+    (HERE / "asc_stage.csv").write_text("\n".join(lines) + "\n")
+    # the loop starts and ends at the stage's height at its 150 km checkpoint
+    start = _rolling(150_000.0, 300.0, STAGE_WAVES)
+    lines = [
+        "# A 40 km optional loop of the stage, leaving and rejoining it at 150 km; 12 m of rise and fall.",
+        "# Synthetic (routes/make_synthetic_routes.py); distance only, no coordinates.",
+        "# planner: smoothing_m = 0",
+        "distance_m,elevation_m,speed_limit_kph",
+    ]
+    for i in range(int(round(LOOP_LENGTH_M / STAGE_STEP_M)) + 1):
+        x = i * STAGE_STEP_M
+        lines.append(f"{x:.1f},{_rolling(x, start, LOOP_WAVES):.3f},90")
+    (HERE / "asc_loop.csv").write_text("\n".join(lines) + "\n")
+
+
 def main() -> None:
     write_flat_track()
+    write_asc_stage()
     write_hilly_road()
     write_grand_prix_circuit()
     write_wsc_stuart_highway()

@@ -33,6 +33,15 @@ TERMINAL_LIMIT_TOLERANCE = 1e-2
 #: Largest relative speed change over an interval where the motor's power limit binds [-]:
 #: there a constant force over the interval under-uses the power (F <= P / max(v)).
 POWER_LIMITED_SPEED_CHANGE = 0.02
+#: Largest estimated time a plan loses to held forces at the power limit, as a share of
+#: its driving time [-] (:func:`power_limited_time_loss_s`); beyond it the mesh is refined
+#: there even when the re-simulation agrees (the same 0.1 % as the re-simulation's).
+ACCELERATION_LOSS_TOLERANCE = RESIMULATION_TOLERANCE
+#: An acceleration round is followed by another only if it gained this share of its
+#: estimate [-].
+ACCELERATION_GAIN_SHARE = 0.3
+#: At most this many pieces of one interval in one refinement round [-].
+MAX_ACCELERATION_PIECES = 8
 
 
 def resimulate_plan(model: VehicleModel, plan: Plan, route=None, substeps: int = 8, max_energy_j=None):
@@ -212,6 +221,36 @@ def power_limited_intervals(plan: Plan, car) -> np.ndarray:
     at_limit = plan.drive_force_n[:-1] * top > 0.99 * car.max_drive_power_w
     change = np.abs(np.diff(speed)) / np.maximum(top, 1e-6)
     return np.flatnonzero(at_limit & (change > POWER_LIMITED_SPEED_CHANGE))
+
+
+def power_limited_time_loss_s(plan: Plan, car) -> np.ndarray:
+    """Per interval, the time a held force at the power limit loses [s] (0 elsewhere).
+
+    Accelerating at the power limit, the motor could give ``P / v`` all along the
+    interval; the plan's one force is ``P / v_b`` at its faster end, a power short by
+    ``P (v_b - v) / v_b``, on average ``(v_b - v_a) / (2 v_b)`` of it.  Made up at full
+    power, that work costs the same share of the interval's duration.  The estimate does
+    not shrink on a re-simulation (which drives the held force too): only a finer mesh
+    there removes it.
+    """
+    speed = plan.speed_mps
+    top = np.maximum(speed[1:], speed[:-1])
+    at_limit = plan.drive_force_n[:-1] * top > 0.99 * car.max_drive_power_w
+    rise = np.maximum(np.diff(speed), 0.0)
+    return np.where(at_limit, np.diff(plan.time_s) * rise / (2.0 * np.maximum(top, 1e-6)), 0.0)
+
+
+def split_power_limited(plan: Plan, car, budget_s: float, shortest_m: float = 1.0) -> np.ndarray:
+    """Node distances with each power-limited interval split into pieces [m] so that the
+    estimated loss (:func:`power_limited_time_loss_s`, which falls as 1 / pieces) meets
+    ``budget_s`` [s] spread evenly over the intervals that lose time."""
+    loss = power_limited_time_loss_s(plan, car)
+    flagged = np.flatnonzero(loss > 0.0)
+    lengths = np.diff(plan.distance_m)
+    pieces = np.ceil(loss[flagged] * flagged.size / max(budget_s, 1e-12)).astype(int)
+    pieces = np.clip(np.minimum(pieces, np.floor(lengths[flagged] / shortest_m).astype(int)), 1, MAX_ACCELERATION_PIECES)
+    inserted = [plan.distance_m[k] + lengths[k] * np.arange(1, n) / n for k, n in zip(flagged, pieces) if n > 1]
+    return np.unique(np.concatenate([plan.distance_m] + inserted))
 
 
 def refine_nodes(plan: Plan, run, check: RaceCheck, share: float, extra=(), bookkeeping=True, floor_j=None, shortest_m=1.0) -> np.ndarray:

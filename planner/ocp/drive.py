@@ -359,9 +359,10 @@ def search_orderings(ctx: RaceContext, options: SolveOptions, transcription, fir
 
 
 # ---- refinement ---------------------------------------------------------------------------
-def refined_phases(ctx: RaceContext, solution: Solution, plans, check, transcription, options: SolveOptions):
+def refined_phases(ctx: RaceContext, solution: Solution, plans, check, transcription, options: SolveOptions, accelerate=False):
     """The phases with the intervals of each failing measure halved, or None when nothing
-    is left to split; a phase is refined where it carries at least half an even share."""
+    is left to split; a phase is refined where it carries at least half an even share.
+    ``accelerate``: split only the intervals that hold a force at the power limit."""
     shares = []
     for row, plan in zip(check.phases, plans):
         book = abs(float(np.sum(checks.bookkeeping_gap(plan)))) / check.throughput_j
@@ -370,13 +371,18 @@ def refined_phases(ctx: RaceContext, solution: Solution, plans, check, transcrip
     shares = np.asarray(shares) / max(float(np.sum(shares)), 1e-300)
     phases, grew = [], False
     for phase, plan, run, share in zip(solution.phases, plans, check.runs, shares):
-        if share < 0.5 / len(plans):
+        if accelerate:
+            # only the held forces at the power limit lose time: split those
+            budget_s = checks.ACCELERATION_LOSS_TOLERANCE * check.driving_s / len(plans)
+            nodes = checks.split_power_limited(plan, ctx.model.car, budget_s, options.shortest_split_m)
+        elif share < 0.5 / len(plans):
             phases.append(phase)
             continue
-        nodes = checks.refine_nodes(
-            plan, run, check, options.phase_refine_share, extra=checks.power_limited_intervals(plan, ctx.model.car),
-            bookkeeping=transcription.name == "trapezoidal", floor_j=ctx.min_energy_j, shortest_m=options.shortest_split_m,
-        )
+        else:
+            nodes = checks.refine_nodes(
+                plan, run, check, options.phase_refine_share, extra=checks.power_limited_intervals(plan, ctx.model.car),
+                bookkeeping=transcription.name == "trapezoidal", floor_j=ctx.min_energy_j, shortest_m=options.shortest_split_m,
+            )
         grew |= nodes.size > phase.tau.size
         phases.append(replace(phase, tau=(nodes - nodes[0]) / (nodes[-1] - nodes[0])))
     return phases if grew else None
@@ -400,6 +406,7 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
     rounds = options.max_refinements if options.refine else 0
     first_nodes = largest = solution.node_count
     meshes, round_index, reserve_j, accepted = 1, 0, 0.0, None
+    acceleration = None  # (arrival [s], estimated loss [s]) before the last acceleration round
     refined_limits = lambda: (
         min(ctx.scenario.solver.max_iterations, options.refined_max_iterations),
         max(options.refined_min_wall_time_s, options.refined_wall_time_factor * run.first_solve_s),
@@ -407,12 +414,23 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
     while True:
         if check.within_tolerance:
             accepted = (solution, plans, check, round_index)
-        if max(check.errors(bookkeeping)) <= 0.5 * checks.RESIMULATION_TOLERANCE:
-            break
+        agrees = max(check.errors(bookkeeping)) <= 0.5 * checks.RESIMULATION_TOLERANCE
+        accelerate = False
+        if agrees or (acceleration is not None and check.within_tolerance):
+            # held forces at the power limit: refine while the estimate is large and the
+            # last such round gained a fair share of what it estimated (in an energy-limited
+            # race the power is worth less than the estimate's full-power make-up); after
+            # such a round a plan within the tolerance is not refined towards half of it
+            estimate_s = sum(float(np.sum(checks.power_limited_time_loss_s(p, ctx.model.car))) for p in plans)
+            large = estimate_s > checks.ACCELERATION_LOSS_TOLERANCE * check.driving_s
+            paid = acceleration is None or acceleration[0] - solution.arrival_s >= checks.ACCELERATION_GAIN_SHARE * acceleration[1]
+            if not (large and paid and options.refine):
+                break
+            acceleration, accelerate = (solution.arrival_s, estimate_s), True
         cap = options.min_node_cap if accepted is None else options.accepted_node_cap
         phases = None
         if round_index < rounds and solution.node_count <= max(options.max_node_growth * first_nodes, cap):
-            phases = refined_phases(ctx, solution, plans, check, transcription, options)
+            phases = refined_phases(ctx, solution, plans, check, transcription, options, accelerate)
         previous = Start("previous plan", solution.speed_function(), shaped=False)
         if phases is None:
             agrees = max(check.time_error, check.energy_error) <= checks.RESIMULATION_TOLERANCE
