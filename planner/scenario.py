@@ -1712,6 +1712,9 @@ def _describe_race(race: Race, mark: _Marks) -> list[str]:
         name = f" {stop.name}" if stop.name else ""
         where = f"km {_number_text(stop.distance_km)}{name}"
         lines.append(f"race.control_stops: {where}, {_quantity(stop.minutes, 'min')}")
+    for loop in race.loops:
+        times = "once" if loop.max == 1 else f"up to {loop.max} times"
+        lines.append(f"race.loops: {loop.name} from km {_number_text(loop.at_km)}, {times} ({loop.file})")
     if race.driving_window is not None or race.control_stops:
         charge = "true" if race.charge_while_stopped else "false"
         lines.append(
