@@ -36,7 +36,7 @@ def cut_scenario(scenario, finish_m: float):
     """The scenario of a race to the finish ``finish_m`` [m]: minimum time, the control
     stops before it (a stop at the finish itself is not served)."""
     stops = [stop for stop in scenario.race.control_stops if stop.distance_km * 1000.0 < finish_m - 1.0]
-    race = replace(scenario.race, objective="time", end=None, whole_laps=False, control_stops=stops)
+    race = replace(scenario.race, objective="time", end=None, whole_laps=False, control_stops=stops, loops=[])
     return replace(scenario, race=race, route=replace(scenario.route, loop=False))
 
 
