@@ -414,9 +414,9 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
     while True:
         if check.within_tolerance:
             accepted = (solution, plans, check, round_index)
-        agrees = max(check.errors(bookkeeping)) <= 0.5 * checks.RESIMULATION_TOLERANCE
+        worst = max(check.errors(bookkeeping))
         accelerate = False
-        if agrees or (acceleration is not None and check.within_tolerance):
+        if worst <= 0.5 * checks.RESIMULATION_TOLERANCE or (acceleration is not None and worst <= checks.RESIMULATION_TOLERANCE):
             # held forces at the power limit: refine while the estimate is large and the
             # last such round gained a fair share of what it estimated (in an energy-limited
             # race the power is worth less than the estimate's full-power make-up); after
