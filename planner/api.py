@@ -17,6 +17,8 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from .errors import InfeasibleError, InputError, SolverFailure
 from .ocp.drive import SolveOptions, fastest_cruise, solve_context
 from .ocp.check import check_race
@@ -55,27 +57,42 @@ def models_for(scenario: Scenario, route, horizon_s: float):
     return solar, make_wind_model(scenario.environment)
 
 
-def _horizons_s(scenario: Scenario, route, own_sun: bool) -> list[float]:
-    """How far the sun's tables reach, first and (if a plan is slower) then [s]."""
-    clock = RaceClock.from_race(scenario.race)
+def _horizons_s(scenario: Scenario, route, own_sun: bool, start_s: float = 0.0) -> list[float]:
+    """How far the sun's tables reach, first and (if a plan is slower) then, for a race
+    departing ``start_s`` after the race start [s]."""
+    clock = RaceClock.from_race(scenario.race, start_s)
     if scenario.race.objective == "distance":
         return [(scenario.race.end - scenario.race.start).total_seconds() + 3600.0]
     if clock.window_s is None and not scenario.race.control_stops:
-        horizons = [route.length_m / speed + 3600.0 for speed in (HORIZON_SPEED_MPS, SLOWEST_SPEED_MPS)]
+        horizons = [start_s + route.length_m / speed + 3600.0 for speed in (HORIZON_SPEED_MPS, SLOWEST_SPEED_MPS)]
         # only the clear-sky tables depend on the horizon
         return horizons if own_sun and scenario.solar.model == "clear-sky" else horizons[-1:]
     if clock.window_s is None:
-        return [route.length_m / HORIZON_SPEED_MPS + 86400.0]
+        return [start_s + route.length_m / HORIZON_SPEED_MPS + 86400.0]
     hours = (clock.window_s[1] - clock.window_s[0]) / 3600.0
     days = int(math.ceil(route.length_m / (DAYS_HORIZON_SPEED_MPS * 3600.0 * hours)))
     return [clock.close_s(clock.first_day + days)]
 
 
-def race_context(scenario: Scenario, route, options: SolveOptions, horizon_s: float, solar_model=None, wind_model=None) -> RaceContext:
-    """The race's context: its models (the given ones, or the scenario's to ``horizon_s``)."""
-    own_solar, own_wind = (None, None) if solar_model and wind_model else models_for(scenario, route, horizon_s)
+def race_context(scenario: Scenario, route, options: SolveOptions, horizon_s: float, solar_model=None, wind_model=None, start=None) -> RaceContext:
+    """The race's context: its models (the given ones, or the scenario's to ``horizon_s``).
+
+    ``start`` (a :class:`planner.replan.MidRaceStart`) plans the rest of a race: ``route``
+    is then the rest of the route, the models are the whole route's, and the race departs
+    at ``start.departure_s`` after the race start [s].
+    """
+    if solar_model and wind_model:
+        own_solar, own_wind = None, None
+    elif start is not None:
+        own_solar, own_wind = start.models(scenario, horizon_s)
+    else:
+        own_solar, own_wind = models_for(scenario, route, horizon_s)
     model = VehicleModel(scenario, solar_model or own_solar, wind_model or own_wind)
-    return RaceContext.create(scenario, route, model, options.step_m or scenario.route.step_m, horizon_s, options)
+    departure = 0.0 if start is None else start.departure_s
+    ctx = RaceContext.create(scenario, route, model, options.step_m or scenario.route.step_m, horizon_s, options, departure)
+    if start is not None:
+        ctx.warm_speed = start.warm_speed
+    return ctx
 
 
 def circuit_laps(scenario: Scenario, lap) -> int:
@@ -112,6 +129,26 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
     """
     options = options or SolveOptions()
     route = route if route is not None else load_route_for(scenario)
+    plan = _solve_race(scenario, route, options, solar_model, wind_model)
+    annotate_plan(plan, scenario, route)
+    return plan
+
+
+def annotate_plan(plan: Plan, scenario: Scenario, route) -> None:
+    """Give a plan what its files show beyond the solve: the race's start (for the local
+    clock), the scenario's name, and the coordinates of its nodes where the route has them
+    (a circuit's lap repeats)."""
+    plan.race_start = scenario.race.start
+    plan.scenario_name = Path(scenario.source).stem if scenario.source else None
+    if route.has_coordinates:
+        along = np.asarray(plan.distance_m, dtype=float)
+        if scenario.route.loop:
+            along = np.where(along >= route.length_m, np.mod(along, route.length_m), along)
+        plan.latitude_deg, plan.longitude_deg = route.position_at(along)
+
+
+def _solve_race(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None) -> Plan:
+    """:func:`solve` on a loaded route."""
     if scenario.race.objective == "distance" and route.speed_limit_changes().size:
         # the movable finish shifts every node of its phase: a limit change would leave its node
         raise InputError(
@@ -149,23 +186,24 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
     return plan
 
 
-def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None) -> Plan:
-    """:func:`solve` on one route as given (a circuit laid out already)."""
+def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None, start=None) -> Plan:
+    """:func:`solve` on one route as given (a circuit laid out already); ``start`` as in
+    :func:`race_context` (the rest of a race)."""
     if (scenario.environment.wind_speed_mps or scenario.environment.wind_file) and not route.has_coordinates:
         raise InputError(
             f"{scenario.source or 'scenario'}: wind needs the car's heading, but route "
             f"{route.name or route.source} has no latitude_deg/longitude_deg."
         )
-    horizons = _horizons_s(scenario, route, solar_model is None)
+    horizons = _horizons_s(scenario, route, solar_model is None, 0.0 if start is None else start.departure_s)
     for horizon_s in horizons:
         last = horizon_s == horizons[-1]
-        ctx = race_context(scenario, route, options, horizon_s, solar_model, wind_model)
+        ctx = race_context(scenario, route, options, horizon_s, solar_model, wind_model, start)
         cruise = None
         if ctx.has_events:
             cruise = fastest_cruise(ctx)
             if solar_model is None and cruise.finish_s > horizon_s - 3600.0:
                 # the race takes longer than the sun's tables reach: build them again
-                ctx = race_context(scenario, route, options, cruise.finish_s + 2 * 86400.0, None, wind_model)
+                ctx = race_context(scenario, route, options, cruise.finish_s + 2 * 86400.0, None, wind_model, start)
                 cruise = None
         try:
             plan = solve_context(ctx, cruise)
@@ -233,6 +271,36 @@ class Race:
     def solve(self, **options) -> Plan:
         """The optimal plan (keyword options of :class:`planner.ocp.drive.SolveOptions`)."""
         return solve(self.scenario, self.route, SolveOptions(**options))
+
+    def replan(self, at_km: float, soc: float, clock, speed_kph: float | None = None, previous=None, served_minutes: float | None = None, **options) -> Plan:
+        """The optimal rest of the race from where the car is (:func:`planner.replan.replan`).
+
+        Parameters
+        ----------
+        at_km : distance from the route's start [km]
+        soc : state of charge there [-]
+        clock : local time there, a datetime or ISO 8601 text with its UTC offset
+        speed_kph : the car's speed [km h^-1], or None (free)
+        previous : a previous :class:`planner.plan.Plan` or plan folder, to start from
+        served_minutes : minutes already served at the control stop the car is at [min]
+        options : keyword options of :class:`planner.ocp.drive.SolveOptions`
+        """
+        import datetime as _dt
+
+        from .replan import CarState, replan
+
+        if isinstance(clock, str):
+            clock = _dt.datetime.fromisoformat(clock)
+        if isinstance(previous, Plan):
+            previous = (previous.profile_columns(), previous.summary())
+        state = CarState(
+            distance_m=at_km * 1000.0,
+            soc=soc,
+            clock=clock,
+            speed_mps=None if speed_kph is None else speed_kph / 3.6,
+            served_s=None if served_minutes is None else served_minutes * 60.0,
+        )
+        return replan(self.scenario, state, self.route, SolveOptions(**options), previous)
 
     def resimulate(self, plan: Plan):
         """The independent re-simulation of a plan, phase by phase, on this race's route.

@@ -1,4 +1,4 @@
-"""The command line: ``planner solve``, ``planner check``, ``planner routes`` (INTERFACE.md).
+"""The command line: ``planner solve``, ``planner replan``, ``planner check``, ``planner routes`` (INTERFACE.md).
 
 Exit codes: 0 a plan was written; 1 no plan (infeasible, the solver failed, or its files
 could not be written); 2 bad input.  Every error is one sentence on standard error,
@@ -9,6 +9,7 @@ scenario, the route, the scenario on the route, and the output folder.
 from __future__ import annotations
 
 import argparse
+import datetime as _dt
 import re
 import sys
 from pathlib import Path
@@ -17,6 +18,7 @@ from .api import SolveOptions, load_route_for, solve
 from .errors import InputError, PlannerError
 from .output import check_output_folder
 from .preflight import check_on_route, estimate_resources, warnings_on_route
+from .replan import CarState, check_state, read_previous_plan, replan
 from .route import list_builtin_routes
 from .scenario import describe_scenario, load_scenario
 from .text import fixed
@@ -32,13 +34,32 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("scenario", type=Path)
     solve.add_argument("--out", type=Path, required=True, help="output folder (created if needed)")
     solve.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    solve.add_argument("--no-plot", action="store_true", help="do not write profile.png")
-    solve.add_argument("--quiet", action="store_true", help="no solver progress")
+    _plan_output_arguments(solve)
+    replan = commands.add_parser("replan", help="plan the rest of a race from where the car is")
+    replan.add_argument("scenario", type=Path)
+    replan.add_argument("--at-km", type=float, required=True, help="the car's distance from the route's start [km]")
+    replan.add_argument("--soc", type=float, required=True, help="its state of charge [0..1]")
+    replan.add_argument("--clock", required=True, help="the local time there, ISO 8601 with UTC offset")
+    replan.add_argument("--speed-kph", type=float, default=None, help="its speed [km/h] (free when not given)")
+    replan.add_argument("--served-min", type=float, default=None, help="minutes already served at the control stop the car is at")
+    replan.add_argument("--from", dest="previous", type=Path, default=None, help="a previous plan's folder, to start from")
+    replan.add_argument("--out", type=Path, required=True, help="output folder (created if needed)")
+    replan.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    _plan_output_arguments(replan)
     check = commands.add_parser("check", help="validate a scenario and print what was understood")
     check.add_argument("scenario", type=Path)
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     commands.add_parser("routes", help="list the built-in routes")
     return parser
+
+
+def _plan_output_arguments(command) -> None:
+    """The options every command that writes a plan takes."""
+    command.add_argument("--no-plot", action="store_true", help="do not write profile.png")
+    command.add_argument("--sheet-km", type=float, default=5.0, help="segment length of the driver's sheet [km]")
+    noise = command.add_mutually_exclusive_group()
+    noise.add_argument("--quiet", action="store_true", help="no progress on standard error")
+    noise.add_argument("--verbose", action="store_true", help="IPOPT's own log too")
 
 
 def _warn(sentence: str) -> None:
@@ -88,7 +109,12 @@ def _command_solve(args) -> int:
         _warn(sentence)
     if not args.quiet:
         print(f"planning {args.scenario} ...", flush=True)
-    plan = solve(scenario, route, options=SolveOptions(quiet=args.quiet))
+    plan = solve(scenario, route, options=SolveOptions(quiet=not args.verbose))
+    return _write_plan(plan, scenario, route, args)
+
+
+def _write_plan(plan, scenario, route, args) -> int:
+    """Write a plan's files and say what was written."""
     written = plan.write_set(args.out, plot=not args.no_plot)
     summary = plan.summary()
     hours = summary["total_time_s"] / 3600.0
@@ -100,6 +126,41 @@ def _command_solve(args) -> int:
         f"wrote {args.out}{replaced}"
     )
     return 0
+
+
+def _sheet_km(args) -> float:
+    if not args.sheet_km > 0.0:
+        raise InputError(f"--sheet-km {args.sheet_km:g} must be a positive length in km.")
+    return args.sheet_km
+
+
+def _clock_argument(text: str):
+    """The ``--clock`` argument as a datetime with its offset (exit 2 when it is not one)."""
+    try:
+        moment = _dt.datetime.fromisoformat(text)
+    except ValueError:
+        raise InputError(f"--clock {text!r} is not an ISO 8601 time, such as 2023-10-23T11:30:00+09:30.") from None
+    return moment
+
+
+def _command_replan(args) -> int:
+
+    scenario, route = _load(args)
+    check_output_folder(args.out)
+    _sheet_km(args)
+    state = CarState(
+        distance_m=args.at_km * 1000.0,
+        soc=args.soc,
+        clock=_clock_argument(args.clock),
+        speed_mps=None if args.speed_kph is None else args.speed_kph / 3.6,
+        served_s=None if args.served_min is None else args.served_min * 60.0,
+    )
+    previous = None if args.previous is None else read_previous_plan(args.previous)
+    check_state(scenario, route, state)
+    if not args.quiet:
+        print(f"re-planning {args.scenario} from km {args.at_km:g} ...", flush=True)
+    plan = replan(scenario, state, route, SolveOptions(quiet=not args.verbose), previous)
+    return _write_plan(plan, scenario, route, args)
 
 
 def _message(error: PlannerError, args) -> str:
@@ -120,6 +181,8 @@ def main(argv: list[str] | None = None) -> int:
             return _command_routes()
         if args.command == "check":
             return _command_check(args)
+        if args.command == "replan":
+            return _command_replan(args)
         return _command_solve(args)
     except PlannerError as error:
         print(f"planner: {_message(error, args)}", file=sys.stderr)

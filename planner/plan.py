@@ -134,6 +134,10 @@ class Plan:
     day_index: np.ndarray | None = None
     heading_deg: np.ndarray | None = None
     node_wheel_force_n: np.ndarray | None = None
+    latitude_deg: np.ndarray | None = None
+    longitude_deg: np.ndarray | None = None
+    race_start: object = None
+    scenario_name: str | None = None
     summary_extra: dict = field(default_factory=dict)
 
     # ---- derived ---------------------------------------------------------------

@@ -202,7 +202,8 @@ def first_guess(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
         guesses = guess_phases(ctx, phases, dict(nights), start, transcription)
         driving = sum(float(g.values["time"][-1] - g.values["time"][0]) for g in guesses)
         scales = _scales(ctx, np.concatenate([g.nodes_m for g in guesses]), driving)
-        return FirstGuess(cruise.ordering, nights, [start], scales, None, start.name)
+        starts = [start] if ctx.warm_speed is None else [Start("previous plan", ctx.warm_speed), start]
+        return FirstGuess(cruise.ordering, nights, starts, scales, None, starts[0].name)
     (phase,) = phases_of(ctx, (), {})
     nodes = phase.tau * ctx.length_m
     stretch = ctx.stretch(nodes)
@@ -219,14 +220,14 @@ def first_guess(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
             shortfall_wh=missing,
         )
     along = lambda values: (lambda s: np.interp(s, nodes, values))
-    starts = []
+    starts = [] if ctx.warm_speed is None else [Start("previous plan", ctx.warm_speed, shaped=False)]
     use_dp = ctx.scenario.solver.global_guess if options.global_guess is None else options.global_guess
-    if use_dp and tentative is None:
+    if use_dp and tentative is None and ctx.warm_speed is None:
         dp_speed = dp_guess(ctx.model, stretch, boundary, budget)
         if dp_speed is not None:
             starts.append(Start("dynamic programming", along(dp_speed), shaped=False))
     starts.append(Start("cruise", along(speed), shaped=False))
-    return FirstGuess((), {}, starts, _scales(ctx, nodes, run.final_time_s), tentative, starts[0].name)
+    return FirstGuess((), {}, starts, _scales(ctx, nodes, run.final_time_s - boundary.start_time_s), tentative, starts[0].name)
 
 
 def solve_mesh(ctx, ordering, phases, nights, starts, transcription, scales, run: _Run, reserve_j=0.0, limits=None):

@@ -72,24 +72,27 @@ class RaceClock:
     """Driving windows as elapsed seconds since the race start.
 
     The window is on the local clock of ``race.start``'s UTC offset.  Without a window
-    there is one day, open from the start with no end.
+    there is one day, open from the start with no end.  A race planned from mid-route
+    (``planner replan``) keeps the race's clock and departs at ``since_s``.
 
     Attributes
     ----------
     start : race start with its UTC offset, or None
     window_s : (opening, closing) in seconds after local midnight, or None [s]
+    since_s : earliest departure, since the race start [s] (0 for the whole race)
     """
 
     start: _dt.datetime | None
     window_s: tuple[float, float] | None
+    since_s: float = 0.0
 
     @classmethod
-    def from_race(cls, race) -> "RaceClock":
-        """The clock of a :class:`planner.scenario.Race`."""
+    def from_race(cls, race, since_s: float = 0.0) -> "RaceClock":
+        """The clock of a :class:`planner.scenario.Race`, departing at ``since_s`` [s]."""
         window = None
         if race.driving_window is not None:
             window = tuple(_clock_seconds(text) for text in race.driving_window)
-        return cls(start=race.start, window_s=window)
+        return cls(start=race.start, window_s=window, since_s=float(since_s))
 
     def _midnight(self) -> _dt.datetime:
         return self.start.replace(hour=0, minute=0, second=0, microsecond=0)
@@ -110,15 +113,15 @@ class RaceClock:
 
     @property
     def first_day(self) -> int:
-        """The first calendar day whose window closes after the start [-]."""
+        """The first calendar day whose window closes after the departure [-]."""
         day = 0
-        while self.close_s(day) <= 0.0:
+        while self.close_s(day) <= self.since_s:
             day += 1
         return day
 
     def departure_s(self, day: int) -> float:
         """Earliest departure on calendar day ``day``: its opening, not before the start [s]."""
-        return max(0.0, self.open_s(day))
+        return max(self.since_s, self.open_s(day))
 
     def iso(self, time_s: float) -> str | None:
         """Local clock at ``time_s`` after the start, ISO 8601 with offset, or None."""
@@ -384,6 +387,8 @@ class RaceContext:
     horizon_s : how far the sun's tables reach [s]
     end_s : the deadline of a race for distance [s], None for a race to the finish
     options : the driver's :class:`planner.ocp.drive.SolveOptions`
+    warm_speed : a previous plan's speed as a function of distance on this route
+        [m] -> [m s^-1], tried as the first start (a re-plan), or None
     """
 
     scenario: object
@@ -404,12 +409,14 @@ class RaceContext:
     horizon_s: float
     end_s: float | None = None
     options: object = None
+    warm_speed: object = None
     _splines: RouteSplines | None = field(default=None, repr=False)
 
     @classmethod
-    def create(cls, scenario, route, model: VehicleModel, step_m: float, horizon_s: float, options=None) -> "RaceContext":
-        """The context of a scenario on a route with its models and the driver's options."""
-        clock = RaceClock.from_race(scenario.race)
+    def create(cls, scenario, route, model: VehicleModel, step_m: float, horizon_s: float, options=None, start_s: float = 0.0) -> "RaceContext":
+        """The context of a scenario on a route with its models and the driver's options,
+        departing ``start_s`` after the race start [s] (a race planned from mid-route)."""
+        clock = RaceClock.from_race(scenario.race, start_s)
         label = scenario.source or "scenario"
         if clock.window_s is not None and (clock.start is None or clock.start.utcoffset() is None):
             raise InputError(
@@ -575,6 +582,8 @@ def phase_boundary(ctx: RaceContext, phase_index: int, count: int, time_s: float
     """
     first, last = phase_index == 0, phase_index == count - 1
     initial = ctx.initial_speed_mps if first else 0.0
+    if first:
+        time_s = max(time_s, ctx.clock.since_s)  # a race planned from mid-route departs then
     final = ctx.final_speed if last else 0.0
     if final == "initial" and ctx.initial_speed_mps is not None:
         final = float(ctx.initial_speed_mps)  # a lap from a fixed start speed: that speed (or the limit there)

@@ -1,0 +1,409 @@
+"""The rest of a race from where the car is: ``planner replan`` and :meth:`planner.Race.replan`.
+
+A re-plan is a race of the one core (:func:`planner.api.solve`'s driver) on the rest of
+the route, departing from the car's state:
+
+- the route from the car's distance to the finish, as its own route starting at 0; the
+  sun and wind models stay the whole route's (:class:`OffsetSolar`, :class:`OffsetWind`
+  read them at the distance on the whole route), and the clock stays the race's, so
+  ``time_s`` counts from ``race.start`` and the driving windows are where they were;
+- the control stops still ahead, moved onto the rest of the route; a stop the car is at
+  is served for the rest of its minutes first, within the driving windows as the links
+  of :mod:`planner.ocp.phases` serve a stop reached in a day's last minutes;
+- a clock outside the driving window: the car waits, parked, for the next opening;
+- while it waits the array charges the battery as at any stop or night (the battery
+  takes no more than its ceiling), and the car departs from rest.
+
+The plan's distances are shifted back onto the whole route.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .route import Route
+
+#: A car within this of a control stop's distance is at that stop [m].
+AT_STOP_M = 50.0
+#: Shortest rest of a route that can be planned [m].
+SHORTEST_REST_M = 100.0
+#: A previous plan's speeds, lifted to this share of their median where the car was at
+#: rest (its events), make the warm start's guess [-].
+WARM_FLOOR_SHARE = 0.5
+
+
+@dataclass(frozen=True)
+class CarState:
+    """Where the car is, when, and how full its battery is.
+
+    Attributes
+    ----------
+    distance_m : distance from the route's start [m]
+    soc : state of charge [-]
+    clock : the local time, with its UTC offset
+    speed_mps : its speed [m s^-1], or None (free: the plan chooses)
+    served_s : how long the car has been at the control stop it is at [s], or None
+        (taken from the previous plan where it has one, else 0: just arrived)
+    """
+
+    distance_m: float
+    soc: float
+    clock: _dt.datetime
+    speed_mps: float | None = None
+    served_s: float | None = None
+
+
+class OffsetSolar:
+    """A sun model read ``offset_m`` further along the whole route (the rest of a race)."""
+
+    def __init__(self, base, offset_m: float):
+        self.base = base
+        self.offset_m = float(offset_m)
+
+    def __getattr__(self, name):
+        return getattr(self.base, name)
+
+    def power_w(self, distance_m, time_s):
+        """Power into the bus while driving [W] at distance ``distance_m`` on the rest [m]."""
+        return self.base.power_w(distance_m + self.offset_m, time_s)
+
+    def stationary_power_w(self, distance_m, time_s):
+        """Power into the bus while parked [W]."""
+        return self.base.stationary_power_w(np.asarray(distance_m, dtype=float) + self.offset_m, time_s)
+
+    def stationary_energy_j(self, distance_m: float, t0_s: float, t1_s: float) -> float:
+        """Energy collected parked from ``t0_s`` to ``t1_s`` [J]."""
+        return self.base.stationary_energy_j(float(distance_m) + self.offset_m, t0_s, t1_s)
+
+
+class OffsetWind:
+    """A wind model read ``offset_m`` further along the whole route."""
+
+    def __init__(self, base, offset_m: float):
+        self.base = base
+        self.offset_m = float(offset_m)
+
+    def __getattr__(self, name):
+        return getattr(self.base, name)
+
+    def velocity(self, distance_m, time_s):
+        """The air's (east, north) velocity [m s^-1]."""
+        return self.base.velocity(distance_m + self.offset_m, time_s)
+
+
+@dataclass
+class MidRaceStart:
+    """How the rest of a race starts (:func:`planner.api.race_context`'s ``start``).
+
+    Attributes
+    ----------
+    full_route : the whole route
+    offset_m : where the rest of the route begins on it [m]
+    departure_s : when the car departs, since the race start [s]
+    warm_speed : a previous plan's speed along the rest of the route, [m] -> [m s^-1], or None
+    """
+
+    full_route: Route
+    offset_m: float
+    departure_s: float
+    warm_speed: object = None
+
+    def models(self, scenario, horizon_s: float):
+        """The whole route's sun and wind, read on the rest of it."""
+        from .api import models_for
+
+        solar, wind = models_for(scenario, self.full_route, horizon_s)
+        return OffsetSolar(solar, self.offset_m), OffsetWind(wind, self.offset_m)
+
+
+def rest_of_route(route: Route, from_m: float) -> Route:
+    """The route from ``from_m`` to its end, as a route starting at 0 [m]."""
+    distance = np.asarray(route.distance_m, dtype=float)
+    ahead = distance > from_m + 1e-6
+    points = np.r_[from_m, distance[ahead]]
+    latitude = longitude = None
+    if route.has_coordinates:
+        latitude, longitude = route.position_at(points)
+    return Route.from_arrays(
+        points - from_m,
+        route.elevation_at(points),
+        speed_limit_kph=route.speed_limit_at(points),
+        latitude_deg=latitude,
+        longitude_deg=longitude,
+        name=f"{route.name or 'route'} from km {from_m / 1000.0:g}",
+        source=route.source,
+    )
+
+
+def _windows(clock):
+    """The driving windows from calendar day 0 on, (opening, closing) since the race start [s]."""
+    day = 0
+    while True:
+        yield clock.open_s(day), clock.close_s(day)
+        day += 1
+
+
+def serve(clock, at_s: float, parked_s: float) -> float:
+    """When a car parked from ``at_s`` [s] has been parked ``parked_s`` [s] of driving-window
+    time, since the race start [s]: the minutes of a stop count only while the window is
+    open (the rest is served the next morning), and a car outside the window waits for
+    the next opening."""
+    if clock.window_s is None:
+        return at_s + parked_s
+    time, remaining = at_s, parked_s
+    for opening, closing in _windows(clock):
+        if closing <= time:
+            continue
+        time = max(time, opening)
+        if time + remaining <= closing:
+            return time + remaining
+        remaining -= closing - time
+        time = closing
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+@dataclass
+class Departure:
+    """When and how the car leaves its present place.
+
+    Attributes
+    ----------
+    time_s : since the race start [s]; energy_j : battery then [J]
+    waited_s : parked from the given clock to the departure [s]
+    charge_j : what the battery took meanwhile [J]
+    stop : name of the control stop being served, or None; stop_left_s : its minutes still to serve [s]
+    """
+
+    time_s: float
+    energy_j: float
+    waited_s: float
+    charge_j: float
+    stop: str | None
+    stop_left_s: float
+
+
+def _label(scenario) -> str:
+    return str(scenario.source or "scenario")
+
+
+def check_state(scenario, route: Route, state: CarState) -> float:
+    """Refuse a state the race cannot be planned from (one sentence); the clock since the race start [s]."""
+    label, race, battery = _label(scenario), scenario.race, scenario.battery
+    if scenario.route.loop:
+        raise InputError(f"{label}: a circuit (route.loop = true) cannot be re-planned yet; solve it again instead.")
+    if not 0.0 <= state.distance_m <= route.length_m - SHORTEST_REST_M:
+        raise InputError(
+            f"--at-km {state.distance_m / 1000.0:g} is not on the route before its finish "
+            f"(0 to {(route.length_m - SHORTEST_REST_M) / 1000.0:g} km)."
+        )
+    if not battery.min_soc <= state.soc <= min(1.0, battery.max_soc):
+        raise InputError(f"--soc {state.soc:g} is outside [{battery.min_soc:g}, {min(1.0, battery.max_soc):g}] (battery.min_soc to full).")
+    if race.start is None or race.start.utcoffset() is None:
+        raise InputError(f"{label}: a re-plan needs race.start with a UTC offset, such as 2023-10-22T08:30:00+09:30.")
+    if state.clock.utcoffset() is None:
+        raise InputError(f"--clock {state.clock.isoformat()} has no UTC offset; give one, such as {race.start.isoformat()}.")
+    since = (state.clock - race.start).total_seconds()
+    if since < 0.0:
+        raise InputError(f"--clock {state.clock.isoformat()} is before race.start ({race.start.isoformat()}).")
+    if race.objective == "distance" and since >= (race.end - race.start).total_seconds():
+        raise InputError(f"--clock {state.clock.isoformat()} is not before race.end ({race.end.isoformat()}).")
+    if state.speed_mps is not None and state.speed_mps < 0.0:
+        raise InputError(f"--speed-kph {state.speed_mps * 3.6:g} is negative.")
+    return since
+
+
+def stop_here(scenario, distance_m: float):
+    """The control stop the car is at (within ``AT_STOP_M``), or None."""
+    for stop in scenario.race.control_stops:
+        if abs(stop.distance_km * 1000.0 - distance_m) <= AT_STOP_M:
+            return stop
+    return None
+
+
+def served_from_plan(summary: dict | None, stop, since_s: float) -> float | None:
+    """How long the car has been at ``stop`` by ``since_s`` [s] according to a previous
+    plan's summary (its arrival there), or None when the plan does not place it there."""
+    for entry in (summary or {}).get("stops", []):
+        if abs(float(entry["distance_m"]) - stop.distance_km * 1000.0) <= AT_STOP_M:
+            arrival, departure = float(entry["arrival_time_s"]), float(entry["departure_time_s"])
+            if arrival <= since_s <= departure:
+                return since_s - arrival
+    return None
+
+
+def read_previous_plan(folder) -> tuple[dict[str, np.ndarray], dict | None]:
+    """A previous plan's ``profile.csv`` columns (and its ``summary.json``, where there is one).
+
+    Raises
+    ------
+    InputError : the folder has no readable ``profile.csv`` with distance and speed columns
+    """
+    import json
+
+    import pandas as pd
+
+    folder = Path(folder)
+    profile = folder / "profile.csv"
+    if not profile.is_file():
+        raise InputError(f"--from {folder}: there is no profile.csv in it (give the folder of a plan written by solve or replan).")
+    try:
+        frame = pd.read_csv(profile)
+    except (OSError, ValueError) as error:
+        raise InputError(f"{profile}: cannot be read as a CSV ({error}).") from None
+    for column in ("distance_m", "speed_mps", "time_s"):
+        if column not in frame:
+            raise InputError(f"{profile}: has no column {column}.")
+    columns = {name: frame[name].to_numpy(dtype=float) for name in frame.columns if frame[name].dtype.kind in "fi"}
+    summary = None
+    summary_path = folder / "summary.json"
+    if summary_path.is_file():
+        try:
+            summary = json.loads(summary_path.read_text())
+        except (OSError, ValueError):
+            summary = None
+    return columns, summary
+
+
+def warm_speed_function(profile: dict[str, np.ndarray], offset_m: float):
+    """A previous plan's speed along the rest of the route, [m] -> [m s^-1]: interpolated
+    in distance, lifted to ``WARM_FLOOR_SHARE`` of its median where the plan was at rest."""
+    distance, speed = profile["distance_m"], np.maximum(profile["speed_mps"], 0.0)
+    least = WARM_FLOOR_SHARE * float(np.median(speed[speed > 0.0])) if np.any(speed > 0.0) else 1.0
+    return lambda s: np.maximum(np.interp(np.asarray(s, dtype=float) + offset_m, distance, speed), least)
+
+
+def departure(scenario, route: Route, state: CarState, since_s: float, summary: dict | None = None) -> Departure:
+    """When the car leaves and with what battery: the rest of the stop it is at, the wait
+    for the driving window, the charge collected meanwhile (see the module docstring)."""
+    from .api import models_for
+    from .ocp.phases import RaceClock
+    from .problem import VehicleModel
+
+    clock = RaceClock.from_race(scenario.race)
+    battery = scenario.battery
+    stop = stop_here(scenario, state.distance_m)
+    left = 0.0
+    if stop is not None:
+        served = state.served_s
+        if served is None:
+            served = served_from_plan(summary, stop, since_s)
+        left = max(stop.minutes * 60.0 - (served or 0.0), 0.0)
+    leave = serve(clock, since_s, left)
+    energy = state.soc * battery.capacity_j
+    charge = 0.0
+    if leave > since_s and scenario.race.charge_while_stopped:
+        solar, wind = models_for(scenario, route, leave + 3600.0)
+        parked = VehicleModel(scenario, solar, wind).solar_model
+        offered = float(parked.stationary_energy_j(state.distance_m, since_s, leave))
+        ceiling = max(battery.max_soc * battery.capacity_j, energy)
+        charge = min(energy + offered, ceiling) - energy
+    name = None if stop is None or left <= 0.0 else (stop.name or f"stop at km {stop.distance_km:g}")
+    return Departure(leave, energy + charge, leave - since_s, charge, name, left)
+
+
+def rest_of_scenario(scenario, state: CarState, dep: Departure):
+    """The scenario of the rest of the race: the battery, start speed and stops from the car's place."""
+    race, battery = scenario.race, scenario.battery
+    offset_km = state.distance_m / 1000.0
+    ahead = [
+        replace(stop, distance_km=stop.distance_km - offset_km, name=stop.name or f"stop at km {stop.distance_km:g}")
+        for stop in race.control_stops
+        if stop.distance_km * 1000.0 > state.distance_m + AT_STOP_M
+    ]
+    if dep.waited_s > 0.0:
+        initial = 0.0  # parked: it departs from rest
+    else:
+        initial = "free" if state.speed_mps is None else state.speed_mps * 3.6
+    final = race.final_speed_kph
+    if final == "initial":
+        if race.initial_speed_kph == "free":
+            raise InputError(
+                f"{_label(scenario)}: race.final_speed_kph = \"initial\" with a free start speed cannot be re-planned "
+                "(the start's speed is not known); give race.final_speed_kph a number."
+            )
+        final = race.initial_speed_kph
+    rest_race = replace(race, initial_speed_kph=initial, final_speed_kph=final, control_stops=ahead)
+    rest_battery = replace(battery, initial_soc=dep.energy_j / battery.capacity_j)
+    return replace(scenario, race=rest_race, battery=rest_battery)
+
+
+def shift_plan(plan, offset_m: float) -> None:
+    """Put a plan of the rest of a route back onto the whole route (distances +``offset_m``)."""
+    plan.distance_m = np.asarray(plan.distance_m, dtype=float) + offset_m
+    for entry in plan.summary_extra.get("days", []):
+        entry["start_distance_m"] += offset_m
+        entry["end_distance_m"] += offset_m
+    for entry in plan.summary_extra.get("stops", []):
+        entry["distance_m"] += offset_m
+    for entry in plan.summary_extra.get("resimulation", {}).get("phases", []):
+        entry["start_distance_m"] += offset_m
+        entry["end_distance_m"] += offset_m
+
+
+def replan(scenario, state: CarState, route: Route | None = None, options=None, previous=None):
+    """The optimal rest of a race from the car's state.
+
+    Parameters
+    ----------
+    scenario : the race's :class:`planner.scenario.Scenario`
+    state : :class:`CarState`, where the car is
+    route : the whole route (loaded from the scenario when None)
+    options : :class:`planner.ocp.drive.SolveOptions`
+    previous : a previous plan's folder (its ``profile.csv`` warm-starts the solve), or
+        ``(profile columns, summary)`` as :func:`read_previous_plan` gives them, or None
+
+    Returns
+    -------
+    :class:`planner.plan.Plan` of the rest of the race: ``distance_m`` from the route's
+    start, ``time_s`` from ``race.start``; its summary has ``replan`` (the state, the
+    wait, the departure) and ``arrival_time_s``, ``remaining_time_s`` [s]
+
+    Raises
+    ------
+    InputError : a state outside the route, the battery or the race's clock
+    InfeasibleError, SolverFailure : as :func:`planner.api.solve`
+    """
+    from .api import SolveOptions, _solve_route, annotate_plan, load_route_for
+
+    options = options or SolveOptions()
+    route = route if route is not None else load_route_for(scenario)
+    since = check_state(scenario, route, state)
+    profile = summary = None
+    if previous is not None:
+        profile, summary = read_previous_plan(previous) if isinstance(previous, (str, Path)) else previous
+    dep = departure(scenario, route, state, since, summary)
+    rest = rest_of_route(route, state.distance_m)
+    rest_scenario = rest_of_scenario(scenario, state, dep)
+    warm = None if profile is None else warm_speed_function(profile, state.distance_m)
+    start = MidRaceStart(route, state.distance_m, dep.time_s, warm)
+    plan = _solve_route(rest_scenario, rest, options, start=start)
+    shift_plan(plan, state.distance_m)
+    annotate_plan(plan, scenario, route)
+    arrival = float(plan.time_s[-1])
+    plan.summary_extra.update(
+        {
+            "replan": {
+                "from_distance_m": state.distance_m,
+                "soc": state.soc,
+                "clock": state.clock.isoformat(timespec="seconds"),
+                "time_s": since,
+                "speed_kph": None if state.speed_mps is None else state.speed_mps * 3.6,
+                "stop_served": dep.stop,
+                "stop_minutes_left": dep.stop_left_s / 60.0,
+                "waited_s": dep.waited_s,
+                "parked_charge_wh": dep.charge_j / 3600.0,
+                "departure_time_s": dep.time_s,
+                "departure_clock": (scenario.race.start + _dt.timedelta(seconds=dep.time_s)).isoformat(timespec="seconds"),
+                "departure_soc": dep.energy_j / scenario.battery.capacity_j,
+                "warm_start": previous is not None,
+            },
+            "arrival_time_s": arrival,
+            "remaining_time_s": arrival - since,
+        }
+    )
+    return plan

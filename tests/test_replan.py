@@ -1,0 +1,211 @@
+"""Re-planning the rest of a race from where the car is (``planner replan``, ``Race.replan``).
+
+The acceptance test is the principle of optimality: the rest of an optimal plan is
+optimal, so a re-plan from a point of an optimal plan, with that plan's state there
+(distance, battery as SOC, clock, speed), must arrive when the plan does, within 0.05 %
+of the remaining time.  It would catch a re-plan that loses or double-counts the charge
+of a stop being served, restarts the race clock (the window or the sun read at the wrong
+time), reads the route, the stops or the sun from the wrong distance, or serves a stop's
+minutes outside the window.  Every re-plan is driven forward independently
+(``tests/helpers.py``'s ``drive_forward``, phase by phase, on the whole route) and its
+events are checked against the rules with this file's own arithmetic.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import CONSISTENCY_TOLERANCE, SPEED_TOLERANCE, WORK_TOLERANCE, drive_forward, node_speed_caps
+from planner import Race
+from planner.cli import main
+from planner.ocp.phases import RaceClock
+from planner.replan import serve
+from planner.route import Route
+
+HILLY = Path(__file__).resolve().parents[1] / "routes" / "hilly_road.toml"
+START = "2024-05-01T09:00:00+02:00"
+#: The principle of optimality's tolerance on the remaining time [-].
+OPTIMALITY_TOLERANCE = 5e-4
+#: Constant sun of the test races (hilly_road.toml's) [W].
+SUN_W = 800.0
+
+
+def clock_at(race, time_s: float) -> dt.datetime:
+    return race.scenario.race.start + dt.timedelta(seconds=float(time_s))
+
+
+def phase_slices(plan) -> list[slice]:
+    """The plan's phases: an event appears twice (arrival, departure) at one distance."""
+    cuts = np.flatnonzero(np.diff(plan.distance_m) == 0.0) + 1
+    edges = np.r_[0, cuts, plan.distance_m.size]
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def forward_check(plan, race) -> None:
+    """Each phase of a (re-)plan driven forward on the whole route from its own start state
+    (scipy, independent of the planner): its time and battery agree with the plan's; the
+    plan keeps the speed limits and the battery floor."""
+    scenario, route = race.scenario, race.route
+    for part in phase_slices(plan):
+        piece = _Piece(plan, part)
+        run = drive_forward(piece, scenario, route, initial_energy_j=float(piece.energy_j[0]))
+        planned = float(piece.time_s[-1] - piece.time_s[0])
+        assert abs(run.total_time_s - planned) <= CONSISTENCY_TOLERANCE * planned
+        assert abs(run.final_energy_j - piece.energy_j[-1]) <= CONSISTENCY_TOLERANCE * max(run.throughput_j, 1.0)
+        assert run.work_error <= WORK_TOLERANCE
+    caps = node_speed_caps(route, plan.distance_m, scenario.race.max_speed_kph)
+    assert np.all(plan.speed_mps <= caps + SPEED_TOLERANCE)
+    assert np.min(plan.soc) >= scenario.battery.min_soc - 1e-6
+    assert plan.soc[-1] >= scenario.battery.final_soc - 1e-6
+
+
+class _Piece:
+    """One phase of a plan, with the arrays the forward check reads."""
+
+    NAMES = ("distance_m", "speed_mps", "time_s", "energy_j", "drive_force_n", "regen_force_n", "brake_force_n")
+
+    def __init__(self, plan, part):
+        for name in self.NAMES:
+            setattr(self, name, np.asarray(getattr(plan, name))[part])
+        self.node_wheel_force_n = None if plan.node_wheel_force_n is None else plan.node_wheel_force_n[part]
+
+
+def assert_same_arrival(plan, replan, from_time_s: float) -> float:
+    remaining = float(plan.time_s[-1]) - from_time_s
+    deviation = (float(replan.time_s[-1]) - float(plan.time_s[-1])) / remaining
+    print(f"\nre-plan from t = {from_time_s:.0f} s: arrival {replan.time_s[-1]:.2f} s against {plan.time_s[-1]:.2f} s ({deviation:.2e})")
+    assert abs(deviation) <= OPTIMALITY_TOLERANCE
+    return deviation
+
+
+# ---- one stretch -----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def hilly():
+    # the scenario's own 250 m step: at 500 m the forward check's work error exceeds its tolerance
+    race = Race.from_toml(HILLY, {"race.start": START})
+    return race, race.solve()
+
+
+@pytest.mark.parametrize("share", [0.3, 0.6])
+def test_replan_one_stretch_keeps_the_optimal_arrival(hilly, share):
+    """The hilly road re-planned from 30 % and 60 % of the optimal plan's nodes, with the
+    plan's distance, SOC, clock and speed there: the same arrival; the rest starts at that
+    state, distances on the whole route."""
+    race, plan = hilly
+    k = int(share * plan.distance_m.size)
+    rest = race.replan(plan.distance_m[k] / 1000.0, plan.soc[k], clock_at(race, plan.time_s[k]), speed_kph=plan.speed_mps[k] * 3.6)
+    assert rest.distance_m[0] == pytest.approx(plan.distance_m[k], abs=1e-6)
+    assert rest.distance_m[-1] == pytest.approx(race.route.length_m)
+    assert rest.time_s[0] == pytest.approx(plan.time_s[k], abs=1e-6)
+    assert rest.speed_mps[0] == pytest.approx(plan.speed_mps[k], abs=1e-6)
+    assert rest.soc[0] == pytest.approx(plan.soc[k], abs=1e-9)
+    assert_same_arrival(plan, rest, float(plan.time_s[k]))
+    forward_check(rest, race)
+    summary = rest.summary()
+    assert summary["remaining_time_s"] == pytest.approx(rest.time_s[-1] - plan.time_s[k])
+
+
+def test_replan_warm_start_from_a_plan_folder(hilly, tmp_path):
+    """Warm-started from the plan's folder: the same arrival, and the first start tried is
+    the previous plan (catches a ``--from`` read but not used)."""
+    race, plan = hilly
+    plan.write(tmp_path / "plan", plot=False)
+    k = int(0.5 * plan.distance_m.size)
+    rest = race.replan(plan.distance_m[k] / 1000.0, plan.soc[k], clock_at(race, plan.time_s[k]), speed_kph=plan.speed_mps[k] * 3.6, previous=tmp_path / "plan")
+    assert rest.summary()["attempts"][0].startswith("previous plan start")
+    assert rest.summary()["replan"]["warm_start"] is True
+    assert_same_arrival(plan, rest, float(plan.time_s[k]))
+    forward_check(rest, race)
+
+
+# ---- races in days -----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def two_days():
+    """A 40 km road raced in 20-minute windows with a 5-minute stop at km 10: two days, a
+    stop and a night, under a constant sun (which also charges while parked)."""
+    changes = {
+        "race.start": START,
+        "route.step_m": 1000,
+        "battery.capacity_wh": 600,
+        "race.driving_window": ["09:00", "09:20"],
+        "race.control_stops": [{"distance_km": 10, "minutes": 5, "name": "Town"}],
+    }
+    base = Race.from_toml(HILLY, changes)
+    race = Race(base.scenario, Route.from_arrays([0.0, 40_000.0], [100.0, 100.0], name="flat 40 km"))
+    plan = race.solve()
+    assert len(plan.days) == 2 and len(plan.stops) == 1
+    return race, plan
+
+
+@pytest.mark.slow
+def test_replan_in_days_keeps_the_optimal_arrival(two_days):
+    """From the first day's driving, half-way through the stop (the minutes served given),
+    the second day's driving, and at the roadside overnight: the same arrival.  The stop
+    served half: the car leaves at the plan's departure with the plan's energy there."""
+    race, plan = two_days
+    n = plan.distance_m.size
+    stop = plan.stops[0]
+    capacity = plan.capacity_j
+    for k in (n // 6, int(0.8 * n)):
+        rest = race.replan(plan.distance_m[k] / 1000.0, plan.soc[k], clock_at(race, plan.time_s[k]), speed_kph=plan.speed_mps[k] * 3.6)
+        assert_same_arrival(plan, rest, float(plan.time_s[k]))
+        forward_check(rest, race)
+    # half-way through the stop: the charge of the served half added by hand (constant sun)
+    arrival = int(np.flatnonzero(np.isclose(plan.distance_m, stop.distance_m))[0])
+    half = 0.5 * (stop.arrival_time_s + stop.departure_time_s)
+    energy = min(plan.energy_j[arrival] + SUN_W * (half - stop.arrival_time_s), capacity)
+    rest = race.replan(stop.distance_m / 1000.0, energy / capacity, clock_at(race, half), served_minutes=(half - stop.arrival_time_s) / 60.0)
+    assert rest.time_s[0] == pytest.approx(stop.departure_time_s, abs=1e-3)
+    assert rest.energy_j[0] == pytest.approx(plan.energy_j[arrival + 1], rel=1e-9)
+    assert_same_arrival(plan, rest, half)
+    forward_check(rest, race)
+    # three hours into the night at the day's end: waits for the morning's window, charging
+    night = plan.days[0]
+    end = int(np.flatnonzero(np.isclose(plan.distance_m, night.end_distance_m))[0])
+    energy = min(plan.energy_j[end] + SUN_W * 3 * 3600.0, capacity)
+    rest = race.replan(night.end_distance_m / 1000.0, energy / capacity, clock_at(race, night.end_time_s + 3 * 3600.0))
+    assert rest.time_s[0] == pytest.approx(plan.days[1].start_time_s, abs=1e-6)
+    assert rest.speed_mps[0] == 0.0
+    assert_same_arrival(plan, rest, night.end_time_s + 3 * 3600.0)
+    forward_check(rest, race)
+
+
+def test_a_stop_is_served_inside_the_driving_windows():
+    """The rest of a stop's minutes count only while the window is open (the rule of a
+    stop reached in a day's last minutes), and a car outside the window waits for it:
+    checked against clock arithmetic written out here."""
+    clock = RaceClock(dt.datetime.fromisoformat("2023-10-22T08:30:00+09:30"), (8 * 3600.0, 17 * 3600.0))
+    at = lambda hours: (hours - 8.5) * 3600.0  # the race started at 08:30
+    assert serve(clock, at(10.0), 1800.0) == pytest.approx(at(10.5))  # inside the day
+    assert serve(clock, at(16.75), 1800.0) == pytest.approx(at(24 + 8.25))  # 15 min today, 15 tomorrow
+    assert serve(clock, at(19.0), 0.0) == pytest.approx(at(24 + 8.0))  # night: the next opening
+    assert serve(clock, at(19.0), 600.0) == pytest.approx(at(24 + 8 + 1 / 6))
+    assert serve(clock, at(10.0), 0.0) == pytest.approx(at(10.0))
+    free = RaceClock(clock.start, None)
+    assert serve(free, 100.0, 600.0) == pytest.approx(700.0)
+
+
+# ---- bad input -----------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "arguments, words",
+    [
+        (["--at-km", "70", "--soc", "0.5", "--clock", "2024-05-01T09:20:00+02:00"], "--at-km 70"),
+        (["--at-km", "30", "--soc", "1.5", "--clock", "2024-05-01T09:20:00+02:00"], "--soc 1.5"),
+        (["--at-km", "30", "--soc", "0.01", "--clock", "2024-05-01T09:20:00+02:00"], "--soc 0.01"),
+        (["--at-km", "30", "--soc", "0.5", "--clock", "2024-05-01T08:20:00+02:00"], "before race.start"),
+        (["--at-km", "30", "--soc", "0.5", "--clock", "noon"], "not an ISO 8601 time"),
+        (["--at-km", "30", "--soc", "0.5", "--clock", "2024-05-01T09:20:00+02:00", "--from", "EMPTY"], "no profile.csv"),
+    ],
+)
+def test_replan_bad_input_is_exit_2_with_one_sentence(arguments, words, tmp_path, capsys):
+    """Each bad state is refused before any solve: exit 2, one line naming the argument."""
+    arguments = [str(tmp_path) if a == "EMPTY" else a for a in arguments]
+    code = main(["replan", str(HILLY), "--set", f"race.start={START}", *arguments, "--out", str(tmp_path / "out")])
+    error = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(error) == 1 and words in error[0] and "Traceback" not in error[0]
+    assert not (tmp_path / "out" / "profile.csv").exists()
