@@ -104,7 +104,7 @@ def circuit_laps(scenario: Scenario, lap) -> int:
     return int(math.ceil(reach_m / lap.length_m)) + 1
 
 
-def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, solar_model=None, wind_model=None) -> Plan:
+def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, solar_model=None, wind_model=None, reporter=None) -> Plan:
     """The optimal plan of a scenario: to the finish soonest, or (``race.objective =
     "distance"``) as far as possible by ``race.end``, round a circuit where ``route.loop``.
 
@@ -114,6 +114,7 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
     route : a :class:`planner.route.Route` (one lap of a circuit); loaded from the scenario when None
     options : :class:`planner.ocp.drive.SolveOptions`
     solar_model, wind_model : override the scenario's sun and wind models
+    reporter : told of each stage of the solve (:class:`planner.progress.ProgressReporter`), or None
 
     Returns
     -------
@@ -129,7 +130,7 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
     """
     options = options or SolveOptions()
     route = route if route is not None else load_route_for(scenario)
-    plan = _solve_race(scenario, route, options, solar_model, wind_model)
+    plan = _solve_race(scenario, route, options, solar_model, wind_model, reporter)
     annotate_plan(plan, scenario, route)
     return plan
 
@@ -139,6 +140,11 @@ def annotate_plan(plan: Plan, scenario: Scenario, route) -> None:
     clock), the scenario's name, and the coordinates of its nodes where the route has them
     (a circuit's lap repeats)."""
     plan.race_start = scenario.race.start
+    plan.scenario, plan.route = scenario, route
+    plan.summary_extra["race_start"] = None if scenario.race.start is None else scenario.race.start.isoformat()
+    plan.summary_extra["scenario_file"] = None if scenario.source is None else str(scenario.source)
+    if scenario.route.loop:
+        plan.route = route.repeated(max(1, int(math.ceil(float(plan.distance_m[-1]) / route.length_m - 1e-9))))
     plan.scenario_name = Path(scenario.source).stem if scenario.source else None
     if route.has_coordinates:
         along = np.asarray(plan.distance_m, dtype=float)
@@ -147,7 +153,7 @@ def annotate_plan(plan: Plan, scenario: Scenario, route) -> None:
         plan.latitude_deg, plan.longitude_deg = route.position_at(along)
 
 
-def _solve_race(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None) -> Plan:
+def _solve_race(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None, reporter=None) -> Plan:
     """:func:`solve` on a loaded route."""
     if scenario.race.objective == "distance" and route.speed_limit_changes().size:
         # the movable finish shifts every node of its phase: a limit change would leave its node
@@ -157,9 +163,9 @@ def _solve_race(scenario: Scenario, route, options: SolveOptions, solar_model=No
             "use race.max_speed_kph for one limit"
         )
     if not scenario.route.loop:
-        return _solve_route(scenario, route, options, solar_model, wind_model)
+        return _solve_route(scenario, route, options, solar_model, wind_model, reporter=reporter)
     lap_m = route.length_m
-    relaxed = _solve_route(scenario, route.repeated(circuit_laps(scenario, route)), options, solar_model, wind_model)
+    relaxed = _solve_route(scenario, route.repeated(circuit_laps(scenario, route)), options, solar_model, wind_model, reporter=reporter)
     distance = float(relaxed.distance_m[-1])
     relaxed.summary_extra.update({"laps": distance / lap_m, "lap_m": lap_m})
     if not scenario.race.whole_laps:
@@ -173,7 +179,7 @@ def _solve_race(scenario: Scenario, route, options: SolveOptions, solar_model=No
         )
     race = replace(scenario.race, objective="time", end=None, whole_laps=False)
     fixed = replace(scenario, race=race, route=replace(scenario.route, loop=False))
-    plan = _solve_route(fixed, route.repeated(laps), options, solar_model, wind_model)
+    plan = _solve_route(fixed, route.repeated(laps), options, solar_model, wind_model, reporter=reporter)
     plan.summary_extra.update(
         {
             "laps": laps,
@@ -186,7 +192,7 @@ def _solve_race(scenario: Scenario, route, options: SolveOptions, solar_model=No
     return plan
 
 
-def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None, start=None) -> Plan:
+def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None, start=None, reporter=None) -> Plan:
     """:func:`solve` on one route as given (a circuit laid out already); ``start`` as in
     :func:`race_context` (the rest of a race)."""
     if (scenario.environment.wind_speed_mps or scenario.environment.wind_file) and not route.has_coordinates:
@@ -206,7 +212,7 @@ def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=N
                 ctx = race_context(scenario, route, options, cruise.finish_s + 2 * 86400.0, None, wind_model, start)
                 cruise = None
         try:
-            plan = solve_context(ctx, cruise)
+            plan = solve_context(ctx, cruise, reporter)
         except (InfeasibleError, SolverFailure):
             if last:
                 raise
@@ -268,11 +274,14 @@ class Race:
     def _route_unless_changed(self, changes: dict):
         return None if any(key.startswith("route.") for key in changes) else self.route
 
-    def solve(self, **options) -> Plan:
-        """The optimal plan (keyword options of :class:`planner.ocp.drive.SolveOptions`)."""
-        return solve(self.scenario, self.route, SolveOptions(**options))
+    def solve(self, reporter=None, **options) -> Plan:
+        """The optimal plan (keyword options of :class:`planner.ocp.drive.SolveOptions`;
+        ``reporter`` as :func:`solve`'s)."""
+        plan = solve(self.scenario, self.route, SolveOptions(**options), reporter=reporter)
+        plan.summary_extra["scenario_overrides"] = dict(self._changes)
+        return plan
 
-    def replan(self, at_km: float, soc: float, clock, speed_kph: float | None = None, previous=None, served_minutes: float | None = None, **options) -> Plan:
+    def replan(self, at_km: float, soc: float, clock, speed_kph: float | None = None, previous=None, served_minutes: float | None = None, reporter=None, **options) -> Plan:
         """The optimal rest of the race from where the car is (:func:`planner.replan.replan`).
 
         Parameters
@@ -300,7 +309,9 @@ class Race:
             speed_mps=None if speed_kph is None else speed_kph / 3.6,
             served_s=None if served_minutes is None else served_minutes * 60.0,
         )
-        return replan(self.scenario, state, self.route, SolveOptions(**options), previous)
+        plan = replan(self.scenario, state, self.route, SolveOptions(**options), previous, reporter)
+        plan.summary_extra["scenario_overrides"] = dict(self._changes)
+        return plan
 
     def resimulate(self, plan: Plan):
         """The independent re-simulation of a plan, phase by phase, on this race's route.

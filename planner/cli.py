@@ -1,4 +1,5 @@
-"""The command line: ``planner solve``, ``planner replan``, ``planner check``, ``planner routes`` (INTERFACE.md).
+"""The command line: ``planner solve``, ``planner replan``, ``planner compare``, ``planner check``,
+``planner routes`` (INTERFACE.md).
 
 Exit codes: 0 a plan was written; 1 no plan (infeasible, the solver failed, or its files
 could not be written); 2 bad input.  Every error is one sentence on standard error,
@@ -18,6 +19,7 @@ from .api import SolveOptions, load_route_for, solve
 from .errors import InputError, PlannerError
 from .output import check_output_folder
 from .preflight import check_on_route, estimate_resources, warnings_on_route
+from .progress import ProgressReporter
 from .replan import CarState, check_state, read_previous_plan, replan
 from .route import list_builtin_routes
 from .scenario import describe_scenario, load_scenario
@@ -46,6 +48,16 @@ def _parser() -> argparse.ArgumentParser:
     replan.add_argument("--out", type=Path, required=True, help="output folder (created if needed)")
     replan.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     _plan_output_arguments(replan)
+    compare = commands.add_parser("compare", help="compare telemetry with a plan, and re-plan from its last row")
+    compare.add_argument("plan_dir", type=Path, help="a plan's folder (profile.csv, summary.json)")
+    compare.add_argument("telemetry", type=Path, help="telemetry CSV: distance, time, speed, soc")
+    compare.add_argument("--out", type=Path, required=True, help="output folder (created if needed)")
+    compare.add_argument("--scenario", type=Path, default=None, help="the race's scenario (default: the plan's own)")
+    compare.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    compare.add_argument("--no-plot", action="store_true", help="do not write compare.png")
+    compare_noise = compare.add_mutually_exclusive_group()
+    compare_noise.add_argument("--quiet", action="store_true", help="no progress on standard error")
+    compare_noise.add_argument("--verbose", action="store_true", help="IPOPT's own log too")
     check = commands.add_parser("check", help="validate a scenario and print what was understood")
     check.add_argument("scenario", type=Path)
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
@@ -105,17 +117,19 @@ def _command_solve(args) -> int:
 
     scenario, route = _load(args)
     check_output_folder(args.out)
+    _sheet_km(args)
     for sentence in warnings_on_route(scenario, route):
         _warn(sentence)
     if not args.quiet:
         print(f"planning {args.scenario} ...", flush=True)
-    plan = solve(scenario, route, options=SolveOptions(quiet=not args.verbose))
+    plan = solve(scenario, route, options=SolveOptions(quiet=not args.verbose), reporter=_reporter(args))
     return _write_plan(plan, scenario, route, args)
 
 
 def _write_plan(plan, scenario, route, args) -> int:
     """Write a plan's files and say what was written."""
-    written = plan.write_set(args.out, plot=not args.no_plot)
+    plan.summary_extra["scenario_overrides"] = list(args.overrides)
+    written = plan.write_set(args.out, plot=not args.no_plot, sheet_km=_sheet_km(args))
     summary = plan.summary()
     hours = summary["total_time_s"] / 3600.0
     replaced = f" (replacing an earlier run's {', '.join(written.replaced)})" if written.replaced else ""
@@ -126,6 +140,11 @@ def _write_plan(plan, scenario, route, args) -> int:
         f"wrote {args.out}{replaced}"
     )
     return 0
+
+
+def _reporter(args):
+    """The progress lines on standard error, unless ``--quiet``."""
+    return None if args.quiet else ProgressReporter(sys.stderr)
 
 
 def _sheet_km(args) -> float:
@@ -159,8 +178,27 @@ def _command_replan(args) -> int:
     check_state(scenario, route, state)
     if not args.quiet:
         print(f"re-planning {args.scenario} from km {args.at_km:g} ...", flush=True)
-    plan = replan(scenario, state, route, SolveOptions(quiet=not args.verbose), previous)
+    plan = replan(scenario, state, route, SolveOptions(quiet=not args.verbose), previous, _reporter(args))
     return _write_plan(plan, scenario, route, args)
+
+
+def _command_compare(args) -> int:
+
+    from .compare import compare, comparison_files
+    from .output import write_output_set
+
+    check_output_folder(args.out)
+    scenario = None if args.scenario is None else load_scenario(args.scenario, args.overrides)
+    table, result, _ = compare(args.plan_dir, args.telemetry, scenario, _reporter(args))
+    write_output_set(args.out, comparison_files(table, result, plot=not args.no_plot))
+    last, rest = result["last"], result["replan"]
+    print(
+        f"{result['rows']} telemetry rows; at km {fixed(last['distance_m'] / 1000, 1)}: {fixed(last['time_behind_s'], 0)} s behind the plan, "
+        f"SOC {fixed(last['soc_deviation'], 3)} against it; "
+        + (f"re-planned arrival {fixed(rest['arrival_difference_s'], 0)} s against the plan's" if "arrival_difference_s" in rest else rest["status"])
+        + f"; wrote {args.out}"
+    )
+    return 0
 
 
 def _message(error: PlannerError, args) -> str:
@@ -183,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
             return _command_check(args)
         if args.command == "replan":
             return _command_replan(args)
+        if args.command == "compare":
+            return _command_compare(args)
         return _command_solve(args)
     except PlannerError as error:
         print(f"planner: {_message(error, args)}", file=sys.stderr)

@@ -109,6 +109,10 @@ class Plan:
     node_wheel_force_n : signed wheel force at the node itself [N] where the controls are
         constant over intervals (the mean of the node's two intervals); the battery power
         is evaluated with it
+    latitude_deg, longitude_deg : node coordinates [deg], where the route has them
+    race_start : the race's start with its UTC offset (the clock of ``clock_local``), or None
+    scenario_name : the scenario file's name without its suffix, or None
+    scenario, route : the scenario and (whole) route planned, for the driver's sheet, or None
     status : "optimal" or why there is no plan
     summary_extra : further summary entries (solver, re-simulation, days, stops)
     """
@@ -138,6 +142,8 @@ class Plan:
     longitude_deg: np.ndarray | None = None
     race_start: object = None
     scenario_name: str | None = None
+    scenario: object = field(default=None, repr=False)
+    route: object = field(default=None, repr=False)
     summary_extra: dict = field(default_factory=dict)
 
     # ---- derived ---------------------------------------------------------------
@@ -220,6 +226,13 @@ class Plan:
         columns = {}
         for name, attribute, _ in self.PROFILE_COLUMNS:
             columns[name] = derived[name] if attribute is None else getattr(self, attribute)
+        columns["distance_km"] = self.distance_m / 1000.0
+        clock = event_clock_iso(self.race_start, self.time_s)
+        if clock is not None:
+            columns["clock_local"] = np.asarray(clock, dtype=object)
+        if self.latitude_deg is not None:
+            columns["latitude_deg"] = self.latitude_deg
+            columns["longitude_deg"] = self.longitude_deg
         if self.day_index is not None:
             columns["day"] = self.day_index
         return columns
@@ -227,7 +240,7 @@ class Plan:
     def profile_csv(self) -> str:
         """``profile.csv`` as text."""
         columns = self.profile_columns()
-        formats = {name: fmt for name, _, fmt in self.PROFILE_COLUMNS}
+        formats = {name: fmt for name, _, fmt in self.PROFILE_COLUMNS} | EXTRA_FORMATS
         cells = {name: _column_text(formats.get(name, "{:d}"), values) for name, values in columns.items()}
         buffer = io.StringIO()
         writer = csv.writer(buffer, lineterminator="\n")
@@ -254,19 +267,29 @@ class Plan:
         result.update(self.summary_extra)
         return result
 
-    def output_files(self, plot: bool = True) -> dict[str, bytes]:
-        """The run's files by name: ``profile.csv``, ``profile.png`` (with ``plot``) and
-        ``summary.json``, whose ``files`` lists them all (itself included)."""
+    def output_files(self, plot: bool = True, sheet_km: float = 5.0) -> dict[str, bytes]:
+        """The run's files by name: ``profile.csv``, ``sheet.csv`` (a plan that knows its
+        scenario and route), ``profile.png`` (with ``plot``) and ``summary.json``, whose
+        ``files`` lists them all (itself included) and ``sheet`` how the sheet's speeds,
+        driven, differ from the plan."""
+        from .sheet import driver_sheet
+
         contents = {"profile.csv": self.profile_csv().encode()}
+        sheet = None
+        if self.scenario is not None and self.route is not None:
+            sheet = driver_sheet(self, sheet_km)
+            contents["sheet.csv"] = sheet.csv_text().encode()
         if plot:
 
             contents["profile.png"] = plan_figure_png(self)
         summary = self.summary()
+        if sheet is not None:
+            summary["sheet"] = sheet.check
         summary["files"] = sorted([*contents, "summary.json"])
         contents["summary.json"] = (json.dumps(_jsonable(summary), indent=2) + "\n").encode()
         return contents
 
-    def write(self, out_dir, plot: bool = True) -> list[Path]:
+    def write(self, out_dir, plot: bool = True, sheet_km: float = 5.0) -> list[Path]:
         """Write the run's files as the whole content of the folder ``out_dir``.
 
         Parameters
@@ -277,6 +300,8 @@ class Plan:
             in it are left alone.
         plot : bool
             Write ``profile.png`` too.
+        sheet_km : float
+            Segment length of ``sheet.csv`` [km].
 
         Returns
         -------
@@ -291,13 +316,29 @@ class Plan:
         OutputError
             A write failed (a full disk): nothing of this run is left behind.
         """
-        return self.write_set(out_dir, plot).files
+        return self.write_set(out_dir, plot, sheet_km).files
 
-    def write_set(self, out_dir, plot: bool = True):
+    def write_set(self, out_dir, plot: bool = True, sheet_km: float = 5.0):
         """:meth:`write`, returning the :class:`planner.output.WrittenSet` (the files and
         the earlier run's files replaced)."""
 
-        return write_output_set(out_dir, self.output_files(plot))
+        return write_output_set(out_dir, self.output_files(plot, sheet_km))
+
+
+#: Formats of the columns beyond PROFILE_COLUMNS.
+EXTRA_FORMATS = {"distance_km": "{:.6f}", "clock_local": "{}", "latitude_deg": "{:.6f}", "longitude_deg": "{:.6f}", "day": "{:d}"}
+
+
+def event_clock_iso(race_start, time_s) -> list[str] | None:
+    """The race's clock at ``time_s`` after ``race_start`` [s], ISO 8601 with the start's
+    UTC offset (the event clock), to the second; None without a start with an offset.
+
+    Every local clock the plan's files show comes from here.
+    """
+    if race_start is None or race_start.utcoffset() is None:
+        return None
+    stamps = pd.Timestamp(race_start) + pd.to_timedelta(np.round(np.asarray(time_s, dtype=float)), unit="s")
+    return [stamp.isoformat() for stamp in stamps]
 
 
 _FIXED_FORMAT = re.compile(r"^\{:\.(\d+)f\}$")

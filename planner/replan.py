@@ -345,7 +345,7 @@ def shift_plan(plan, offset_m: float) -> None:
         entry["end_distance_m"] += offset_m
 
 
-def replan(scenario, state: CarState, route: Route | None = None, options=None, previous=None):
+def replan(scenario, state: CarState, route: Route | None = None, options=None, previous=None, reporter=None):
     """The optimal rest of a race from the car's state.
 
     Parameters
@@ -356,6 +356,7 @@ def replan(scenario, state: CarState, route: Route | None = None, options=None, 
     options : :class:`planner.ocp.drive.SolveOptions`
     previous : a previous plan's folder (its ``profile.csv`` warm-starts the solve), or
         ``(profile columns, summary)`` as :func:`read_previous_plan` gives them, or None
+    reporter : told of each stage of the solve, or None
 
     Returns
     -------
@@ -381,7 +382,7 @@ def replan(scenario, state: CarState, route: Route | None = None, options=None, 
     rest_scenario = rest_of_scenario(scenario, state, dep)
     warm = None if profile is None else warm_speed_function(profile, state.distance_m)
     start = MidRaceStart(route, state.distance_m, dep.time_s, warm)
-    plan = _solve_route(rest_scenario, rest, options, start=start)
+    plan = _solve_route(rest_scenario, rest, options, start=start, reporter=reporter)
     shift_plan(plan, state.distance_m)
     annotate_plan(plan, scenario, route)
     arrival = float(plan.time_s[-1])

@@ -90,12 +90,12 @@ def test_check_prints_what_was_understood_and_the_route_report():
 # --------------------------------------------------------------------------------------
 # planner solve
 # --------------------------------------------------------------------------------------
-def test_solve_flat_track_writes_the_three_files(flat_solved):
+def test_solve_flat_track_writes_the_four_files(flat_solved):
     result, out = flat_solved
     assert result.returncode == 0, result.stderr
     assert not error_lines(result)
     assert (out / "profile.png").read_bytes()[:8] == PNG_SIGNATURE
-    assert sorted(p.name for p in out.iterdir()) == ["profile.csv", "profile.png", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["profile.csv", "profile.png", "sheet.csv", "summary.json"]
 
     columns = read_profile(out / "profile.csv")
     for name in PROFILE_COLUMNS:

@@ -257,15 +257,15 @@ def two_runs(tmp_path_factory):
 def test_no_plot_into_an_earlier_run_leaves_no_old_figure(two_runs):
     first, first_files, second, out = two_runs
     assert first.returncode == 0 and second.returncode == 0, second.stderr
-    assert first_files == ["profile.csv", "profile.png", "summary.json"]
-    assert sorted(p.name for p in out.iterdir()) == ["profile.csv", "summary.json"]
-    assert "replacing an earlier run's profile.csv, profile.png, summary.json" in second.stdout
+    assert first_files == ["profile.csv", "profile.png", "sheet.csv", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["profile.csv", "sheet.csv", "summary.json"]
+    assert "replacing an earlier run's profile.csv, profile.png, sheet.csv, summary.json" in second.stdout
 
 
 def test_summary_lists_the_files_of_its_run(two_runs):
     _, _, _, out = two_runs
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["files"] == ["profile.csv", "summary.json"]
+    assert summary["files"] == ["profile.csv", "sheet.csv", "summary.json"]
     assert summary["files"] == sorted(p.name for p in out.iterdir())
 
 

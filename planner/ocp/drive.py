@@ -333,6 +333,7 @@ def search_orderings(ctx: RaceContext, options: SolveOptions, transcription, fir
                 "solve_time_s": solution.seconds if solution else None,
             }
         )
+        ctx.report("ordering" if ctx.has_events else "first mesh", ordering=history[-1]["ordering"], nodes=sum(p.tau.size for p in phases), arrival_s=history[-1]["arrival_time_s"], status=history[-1]["status"])
         if solution is None:
             break
         seen[ordering] = solution
@@ -437,9 +438,11 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
             # the finer mesh cannot follow): the first guesses, on the new mesh
             candidate = solve_mesh(*args, first.starts, transcription, first.scales, run, reserve_j, refined_limits())
         if candidate is None:
+            ctx.report("mesh round", round=round_index, nodes=sum(p.tau.size for p in phases), arrival_s=None, status="failed; the last plan stands")
             break  # the last good plan stands
         solution = candidate
         plans, check = _plans(ctx, solution)
+        ctx.report("mesh round", round=round_index, nodes=solution.node_count, arrival_s=solution.arrival_s, status=solution.status, deviation=max(check.time_error, check.energy_error))
     if accepted is not None and accepted[0] is not solution and not check.within_tolerance:
         solution, plans, check, round_index = accepted
     return solution, plans, check, round_index, reserve_j, meshes, largest
@@ -449,6 +452,7 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
     clock = _time.perf_counter()
     run = _Run()
     first = first_guess(ctx, options, transcription, cruise)
+    ctx.report("guess", name=first.name, ordering=describe_ordering(first.ordering, ctx.stops) if ctx.has_events else None)
     best, history, stable = search_orderings(ctx, options, transcription, first, run)
     if best is None:
         if first.tentative is not None:
@@ -497,10 +501,13 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
     return plan
 
 
-def solve_context(ctx: RaceContext, cruise=None) -> Plan:
+def solve_context(ctx: RaceContext, cruise=None, reporter=None) -> Plan:
     """The minimum-time plan of a race (module docstring); a failed Hermite-Simpson race is
     solved again by the trapezoidal rule, and the plan says so.  ``cruise`` is the race's
-    :func:`fastest_cruise` where the caller has it already."""
+    :func:`fastest_cruise` where the caller has it already; ``reporter`` is told of each
+    stage (:meth:`planner.ocp.phases.RaceContext.report`)."""
+    if reporter is not None:
+        ctx.reporter = reporter
     options = ctx.options
     transcription = transcription_named(ctx.scenario.solver.transcription)
     try:

@@ -389,6 +389,8 @@ class RaceContext:
     options : the driver's :class:`planner.ocp.drive.SolveOptions`
     warm_speed : a previous plan's speed as a function of distance on this route
         [m] -> [m s^-1], tried as the first start (a re-plan), or None
+    reporter : called as ``reporter(stage, **facts)`` at each stage of the solve
+        (:class:`planner.progress.ProgressReporter`), or None
     """
 
     scenario: object
@@ -410,6 +412,7 @@ class RaceContext:
     end_s: float | None = None
     options: object = None
     warm_speed: object = None
+    reporter: object = None
     _splines: RouteSplines | None = field(default=None, repr=False)
 
     @classmethod
@@ -462,6 +465,11 @@ class RaceContext:
     def length_m(self) -> float:
         """Route length [m]."""
         return self.route.length_m
+
+    def report(self, stage: str, **facts) -> None:
+        """Tell the reporter (if any) that a stage of the solve is done."""
+        if self.reporter is not None:
+            self.reporter(stage, **facts)
 
     @property
     def has_events(self) -> bool:

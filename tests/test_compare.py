@@ -1,0 +1,82 @@
+"""``planner compare``: telemetry against the plan, and the re-plan from the last row.
+
+Telemetry is made from the flat track's plan itself, shifted by known amounts (a minute
+late, 0.02 of SOC short): the table must show exactly those deviations (catches a
+comparison at the wrong distance or clock, or a unit slip in km and km/h), and the re-plan
+from a car only late must arrive that much later (the sun is constant, so the rest of the
+race is the same race a minute later: the principle of optimality), later still with less
+energy.  Each re-plan is driven forward independently (tests/test_replan.py's check).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from planner import Race
+from planner.cli import main
+from planner.compare import compare
+from test_replan import forward_check
+
+ROOT = Path(__file__).resolve().parents[1]
+FLAT = ROOT / "routes" / "flat_track.toml"
+START = "2024-05-01T09:00:00+02:00"
+
+
+@pytest.fixture(scope="module")
+def flat_plan(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("plan")
+    assert main(["solve", str(FLAT), "--set", f"race.start={START}", "--out", str(folder), "--quiet", "--no-plot"]) == 0
+    return folder
+
+
+def telemetry(plan_dir, path, late_s=0.0, soc_short=0.0, up_to_m=10_000.0, iso=False):
+    profile = pd.read_csv(plan_dir / "profile.csv")
+    part = profile[(profile.distance_m <= up_to_m) & (profile.speed_mps > 0)]
+    frame = pd.DataFrame({"distance_km": part.distance_km, "speed_kph": part.speed_kph, "soc": part.soc - soc_short})
+    if iso:
+        frame["time"] = (pd.Timestamp(START) + pd.to_timedelta(part.time_s + late_s, unit="s")).map(lambda t: t.isoformat())
+    else:
+        frame["time_s"] = part.time_s + late_s
+    frame.to_csv(path, index=False)
+    return path
+
+
+def test_a_car_a_minute_late_arrives_a_minute_late(flat_plan, tmp_path):
+    race = Race.from_toml(FLAT, {"race.start": START})
+    table, result, rest = compare(flat_plan, telemetry(flat_plan, tmp_path / "t.csv", late_s=60.0, iso=True))
+    assert np.allclose(table["time_behind_s"], 60.0, atol=0.5)
+    assert np.allclose(table["speed_deviation_kph"], 0.0, atol=1e-3) and np.allclose(table["soc_deviation"], 0.0, atol=1e-6)
+    assert np.all(table["distance_behind_m"] > 0.0)
+    remaining = result["plan_arrival_time_s"] - float(table["plan_time_s"].iloc[-1])
+    assert result["replan"]["arrival_difference_s"] == pytest.approx(60.0, abs=5e-4 * remaining)
+    forward_check(rest, race)
+
+
+def test_less_energy_arrives_later_still_and_the_files_are_written(flat_plan, tmp_path):
+    race = Race.from_toml(FLAT, {"race.start": START})
+    source = telemetry(flat_plan, tmp_path / "t.csv", late_s=60.0, soc_short=0.02)
+    assert main(["compare", str(flat_plan), str(source), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    out = tmp_path / "out"
+    assert sorted(p.name for p in out.iterdir()) == ["compare.csv", "compare.png", "summary.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["last"]["soc_deviation"] == pytest.approx(-0.02, abs=1e-6)
+    assert summary["replan"]["arrival_difference_s"] > 61.0
+    with open(out / "compare.csv", newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    assert len(rows) == summary["rows"] and float(rows[-1]["time_behind_s"]) == pytest.approx(60.0, abs=1e-3)
+    _, _, rest = compare(flat_plan, source)
+    forward_check(rest, race)
+
+
+def test_telemetry_without_a_speed_column_is_exit_2(flat_plan, tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("distance_km,time_s,soc\n1.0,30,0.9\n")
+    assert main(["compare", str(flat_plan), str(bad), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "no speed column" in error[0] and str(bad) in error[0]
