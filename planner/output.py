@@ -34,7 +34,7 @@ from .errors import InputError, OutputError
 
 #: Every file a plan may write; a folder holding only these (and staging leftovers) is
 #: an earlier run's and may be replaced whole.
-PLAN_FILE_NAMES = ("profile.csv", "summary.json", "sheet.csv", "profile.png", "compare.csv", "compare.png")
+PLAN_FILE_NAMES = ("profile.csv", "summary.json", "sheet.csv", "profile.png", "days.png", "map.png", "compare.csv", "compare.png")
 #: Prefix of the staging folders (beside the target, or inside it).
 STAGING_PREFIX = ".planner-partial-"
 

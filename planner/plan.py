@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from .output import write_output_set
-from .plot import plan_figure_png
+from .plot import plan_figures_png
 from .text import fixed
 
 J_PER_WH = 3600.0
@@ -280,8 +280,7 @@ class Plan:
             sheet = driver_sheet(self, sheet_km)
             contents["sheet.csv"] = sheet.csv_text().encode()
         if plot:
-
-            contents["profile.png"] = plan_figure_png(self)
+            contents.update(plan_figures_png(self))
         summary = self.summary()
         if sheet is not None:
             summary["sheet"] = sheet.check

@@ -58,8 +58,8 @@ class CarState:
     served_s: float | None = None
 
 
-class OffsetSolar:
-    """A sun model read ``offset_m`` further along the whole route (the rest of a race)."""
+class _Offset:
+    """A model of the whole route read ``offset_m`` further along it; everything else is the model's."""
 
     def __init__(self, base, offset_m: float):
         self.base = base
@@ -67,6 +67,10 @@ class OffsetSolar:
 
     def __getattr__(self, name):
         return getattr(self.base, name)
+
+
+class OffsetSolar(_Offset):
+    """A sun model read ``offset_m`` further along the whole route (the rest of a race)."""
 
     def power_w(self, distance_m, time_s):
         """Power into the bus while driving [W] at distance ``distance_m`` on the rest [m]."""
@@ -81,15 +85,8 @@ class OffsetSolar:
         return self.base.stationary_energy_j(float(distance_m) + self.offset_m, t0_s, t1_s)
 
 
-class OffsetWind:
+class OffsetWind(_Offset):
     """A wind model read ``offset_m`` further along the whole route."""
-
-    def __init__(self, base, offset_m: float):
-        self.base = base
-        self.offset_m = float(offset_m)
-
-    def __getattr__(self, name):
-        return getattr(self.base, name)
 
     def velocity(self, distance_m, time_s):
         """The air's (east, north) velocity [m s^-1]."""

@@ -138,6 +138,7 @@ def two_days():
     race = Race(base.scenario, Route.from_arrays([0.0, 40_000.0], [100.0, 100.0], name="flat 40 km"))
     plan = race.solve()
     assert len(plan.days) == 2 and len(plan.stops) == 1
+    assert {"days.png", "profile.png", "sheet.csv"} <= set(plan.output_files(plot=True))
     return race, plan
 
 

@@ -167,3 +167,19 @@ def test_profile_coordinates_where_the_route_has_them(flat):
     expected = -12.0 - copy.distance_m / length * (length / 111_000.0)
     assert np.allclose(columns["latitude_deg"], expected, atol=1e-9)
     assert np.allclose(columns["longitude_deg"], 131.0)
+
+
+def test_figures_of_a_plan(flat):
+    """One stretch without coordinates: the profile figure only; with coordinates, the map too."""
+    from planner.api import annotate_plan
+    from planner.plot import plan_figures_png
+    from planner.route import Route
+
+    race, plan = flat
+    assert sorted(plan_figures_png(plan)) == ["profile.png"]
+    length = race.route.length_m
+    meridian = Route.from_arrays([0.0, length], [100.0, 100.0], latitude_deg=[-12.0, -12.2], longitude_deg=[131.0, 131.0])
+    copy = type(plan)(**{f: getattr(plan, f) for f in plan.__dataclass_fields__})
+    annotate_plan(copy, race.scenario, meridian)
+    figures = plan_figures_png(copy)
+    assert sorted(figures) == ["map.png", "profile.png"] and all(data[:8] == b"\x89PNG\r\n\x1a\n" for data in figures.values())
