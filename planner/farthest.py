@@ -52,13 +52,15 @@ class _Search:
 
     def arrival(self, finish_m: float) -> float:
         """The soonest arrival at ``finish_m`` [m], since the start [s]; inf where none."""
+        race, route = cut_scenario(self.scenario, finish_m), self.route.truncated(finish_m)
         try:
-            plan = self.solve_to(cut_scenario(self.scenario, finish_m), self.route.truncated(finish_m))
+            plan = self.solve_to(race, route)
         except (InfeasibleError, SolverFailure) as error:
             self.tried.append({"distance_m": finish_m, "arrival_s": None, "why": str(error)})
             self.last = None
             return math.inf
         self.tried.append({"distance_m": finish_m, "arrival_s": plan.total_time_s})
+        plan.scenario, plan.route = race, route  # the race it is, for its sheet and figures
         self.last = plan
         if plan.total_time_s <= self.deadline_s and (self.best is None or finish_m > self.best.distance_m[-1]):
             self.best = plan

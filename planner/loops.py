@@ -101,6 +101,8 @@ def plan_with_loops(scenario, base: Route, solve_to, farthest_on, top_speed_mps:
         except (InfeasibleError, SolverFailure):
             plan = None
         arrival = None if plan is None else plan.total_time_s
+        if plan is not None:
+            plan.scenario, plan.route = race, route  # the race it is, for its sheet and figures
         tried.append({"loops": dict(zip(names, counts)), "distance_m": route.length_m, "arrival_s": arrival})
         return plan if arrival is not None and arrival <= deadline_s else None
 

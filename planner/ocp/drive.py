@@ -202,7 +202,8 @@ def first_guess(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
         guesses = guess_phases(ctx, phases, dict(nights), start, transcription)
         driving = sum(float(g.values["time"][-1] - g.values["time"][0]) for g in guesses)
         scales = _scales(ctx, np.concatenate([g.nodes_m for g in guesses]), driving)
-        return FirstGuess(cruise.ordering, nights, [start], scales, None, start.name)
+        starts = [start] if ctx.warm_speed is None else [Start("previous plan", ctx.warm_speed), start]
+        return FirstGuess(cruise.ordering, nights, starts, scales, None, starts[0].name)
     (phase,) = phases_of(ctx, (), {})
     nodes = phase.tau * ctx.length_m
     stretch = ctx.stretch(nodes)
@@ -219,14 +220,14 @@ def first_guess(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
             shortfall_wh=missing,
         )
     along = lambda values: (lambda s: np.interp(s, nodes, values))
-    starts = []
+    starts = [] if ctx.warm_speed is None else [Start("previous plan", ctx.warm_speed, shaped=False)]
     use_dp = ctx.scenario.solver.global_guess if options.global_guess is None else options.global_guess
-    if use_dp and tentative is None:
+    if use_dp and tentative is None and ctx.warm_speed is None:
         dp_speed = dp_guess(ctx.model, stretch, boundary, budget)
         if dp_speed is not None:
             starts.append(Start("dynamic programming", along(dp_speed), shaped=False))
     starts.append(Start("cruise", along(speed), shaped=False))
-    return FirstGuess((), {}, starts, _scales(ctx, nodes, run.final_time_s), tentative, starts[0].name)
+    return FirstGuess((), {}, starts, _scales(ctx, nodes, run.final_time_s - boundary.start_time_s), tentative, starts[0].name)
 
 
 def solve_mesh(ctx, ordering, phases, nights, starts, transcription, scales, run: _Run, reserve_j=0.0, limits=None):
@@ -332,6 +333,7 @@ def search_orderings(ctx: RaceContext, options: SolveOptions, transcription, fir
                 "solve_time_s": solution.seconds if solution else None,
             }
         )
+        ctx.report("ordering" if ctx.has_events else "first mesh", ordering=history[-1]["ordering"], nodes=sum(p.tau.size for p in phases), arrival_s=history[-1]["arrival_time_s"], status=history[-1]["status"])
         if solution is None:
             break
         seen[ordering] = solution
@@ -454,9 +456,11 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
             # the finer mesh cannot follow): the first guesses, on the new mesh
             candidate = solve_mesh(*args, first.starts, transcription, first.scales, run, reserve_j, refined_limits())
         if candidate is None:
+            ctx.report("mesh round", round=round_index, nodes=sum(p.tau.size for p in phases), arrival_s=None, status="failed; the last plan stands")
             break  # the last good plan stands
         solution = candidate
         plans, check = _plans(ctx, solution)
+        ctx.report("mesh round", round=round_index, nodes=solution.node_count, arrival_s=solution.arrival_s, status=solution.status, deviation=max(check.time_error, check.energy_error))
     if accepted is not None and accepted[0] is not solution and not check.within_tolerance:
         solution, plans, check, round_index = accepted
     return solution, plans, check, round_index, reserve_j, meshes, largest
@@ -466,6 +470,7 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
     clock = _time.perf_counter()
     run = _Run()
     first = first_guess(ctx, options, transcription, cruise)
+    ctx.report("guess", name=first.name, ordering=describe_ordering(first.ordering, ctx.stops) if ctx.has_events else None)
     best, history, stable = search_orderings(ctx, options, transcription, first, run)
     if best is None:
         if first.tentative is not None:
@@ -514,10 +519,13 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
     return plan
 
 
-def solve_context(ctx: RaceContext, cruise=None) -> Plan:
+def solve_context(ctx: RaceContext, cruise=None, reporter=None) -> Plan:
     """The minimum-time plan of a race (module docstring); a failed Hermite-Simpson race is
     solved again by the trapezoidal rule, and the plan says so.  ``cruise`` is the race's
-    :func:`fastest_cruise` where the caller has it already."""
+    :func:`fastest_cruise` where the caller has it already; ``reporter`` is told of each
+    stage (:meth:`planner.ocp.phases.RaceContext.report`)."""
+    if reporter is not None:
+        ctx.reporter = reporter
     options = ctx.options
     transcription = transcription_named(ctx.scenario.solver.transcription)
     try:
