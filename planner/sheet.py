@@ -13,7 +13,10 @@ own acceleration and braking limits (:func:`planner.guess.speed_envelope` under 
 sheet's speeds), phase by phase from the plan's events: a stop is served for its minutes
 after the sheet's arrival, a day starts at the plan's opening, and the charge at each
 event is the plan's.  Its arrival and battery against the plan's go into
-``summary.json`` (``sheet``) and the sheet's last note.
+``summary.json`` (``sheet``) and the sheet's last note.  Constant speeds over hills and
+through the day's sun draw more than the plan's profile; where the sheet, driven, would
+go below the battery's floor or miss its final SOC, every speed is lowered by the fewest
+whole km/h that keeps them (:func:`lowered_to_the_battery`, ``lowered_kph``).
 """
 
 from __future__ import annotations
@@ -32,6 +35,8 @@ SHEET_FINE_STEP_M = 5.0
 SHEET_FINE_REACH_M = 600.0
 #: Sub-steps per re-simulation interval [-].
 SHEET_SUBSTEPS = 2
+#: The most the sheet's speeds are lowered to keep the battery, whole km/h [km h^-1].
+SHEET_MAX_LOWERING_KPH = 16
 
 
 @dataclass
@@ -219,6 +224,31 @@ def drive_sheet(plan, segments, ctx) -> dict:
     }
 
 
+def lowered_to_the_battery(plan, segments, ctx, check):
+    """The sheet's speeds lowered by the fewest whole km/h, all alike, for which the sheet,
+    driven, keeps the battery above its floor and at its final SOC (bisection: a slower
+    sheet never draws more); (lowering [km h^-1], segments, its check).  Where even
+    :data:`SHEET_MAX_LOWERING_KPH` is not enough, that lowering and its check are returned."""
+    def lowered(by):
+        return [(index, a, b, max(speed - by, 1)) for index, a, b, speed in segments]
+
+    def keeps(result):
+        return result["above_floor"] and result["final_soc_met"]
+
+    low, high = 0, SHEET_MAX_LOWERING_KPH
+    best = (high, lowered(high), drive_sheet(plan, lowered(high), ctx))
+    if not keeps(best[2]):
+        return best
+    while high - low > 1:
+        middle = (low + high) // 2
+        result = drive_sheet(plan, lowered(middle), ctx)
+        if keeps(result):
+            high, best = middle, (middle, lowered(middle), result)
+        else:
+            low = middle
+    return best
+
+
 def driver_sheet(plan, sheet_km: float = 5.0, ctx=None) -> Sheet:
     """The sheet of a plan (module docstring) and its re-simulation.
 
@@ -245,10 +275,16 @@ def driver_sheet(plan, sheet_km: float = 5.0, ctx=None) -> Sheet:
         ends_phase = number == len(segments) - 1 or segments[number + 1][0] != index
         rows.append(SheetRow(a / 1000.0, b / 1000.0, speed, _clock(plan, arrive), soc, notes[index] if ends_phase else ""))
     check = drive_sheet(plan, segments, ctx)
-    check.update({"sheet_km": sheet_km, "segments": len(rows)})
+    lowered = 0
+    if not (check["above_floor"] and check["final_soc_met"]):
+        lowered, segments, check = lowered_to_the_battery(plan, segments, ctx, check)
+        for row, segment in zip(rows, segments):
+            row.target_speed_kph = segment[3]
+    check.update({"sheet_km": sheet_km, "segments": len(rows), "lowered_kph": lowered})
     floor = "stays above the battery floor" if check["above_floor"] else "falls BELOW the battery floor"
+    lowering = f"speeds {lowered} km/h below the plan's so as to keep the battery; " if lowered else ""
     rows[-1].note = (
-        f"{rows[-1].note}; driven as written: arrival {check['arrival_difference_s']:+.0f} s, final SOC "
+        f"{rows[-1].note}; {lowering}driven as written: arrival {check['arrival_difference_s']:+.0f} s, final SOC "
         f"{check['final_soc']:.3f} ({check['final_soc_difference']:+.3f}), {floor}"
     )
     return Sheet(rows, check)

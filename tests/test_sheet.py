@@ -84,7 +84,7 @@ def test_sheet_of_the_flat_track_driven_independently(flat, tmp_path):
     assert all(float(a["to_km"]) == float(b["from_km"]) for a, b in zip(rows[:-1], rows[1:]))
     assert all(r["target_speed_kph"].isdigit() for r in rows)
     assert all(dt.datetime.fromisoformat(r["arrive_clock"]).utcoffset() == dt.timedelta(hours=2) for r in rows)
-    assert rows[-1]["note"].startswith("finish; driven as written")
+    assert rows[-1]["note"].startswith("finish; ") and "driven as written" in rows[-1]["note"]
     import json
 
     check = json.loads((tmp_path / "summary.json").read_text())["sheet"]
@@ -183,3 +183,32 @@ def test_figures_of_a_plan(flat):
     annotate_plan(copy, race.scenario, meridian)
     figures = plan_figures_png(copy)
     assert sorted(figures) == ["map.png", "profile.png"] and all(data[:8] == b"\x89PNG\r\n\x1a\n" for data in figures.values())
+
+
+def test_a_hilly_sheet_is_lowered_just_enough_to_keep_the_battery(tmp_path):
+    """Held over hills, the plan's segment speeds draw more than its profile (the hilly road's
+    sheet ends 0.03 of SOC short): every speed is lowered by the fewest whole km/h for which
+    the sheet, driven (the re-simulation the flat-track test checks), keeps the floor and
+    the final SOC.  Catches: a sheet handed to the driver that runs the battery flat, or a
+    lowering by more than needed (one km/h less must fail)."""
+    from planner.sheet import drive_sheet, lowered_to_the_battery, sheet_segments
+    from planner.api import SolveOptions, race_context
+
+    race = Race.from_toml(ROOT / "routes" / "hilly_road.toml", {"race.start": START})
+    plan = race.solve()
+    plan.write(tmp_path, plot=False)
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "sheet.csv").read_text())))
+    import json
+
+    check = json.loads((tmp_path / "summary.json").read_text())["sheet"]
+    ctx = race_context(plan.scenario, plan.route, SolveOptions(), float(plan.time_s[-1]) + 2 * 86400.0)
+    segments = sheet_segments(plan, 5.0, plan.route.speed_limit_changes())
+    raw = drive_sheet(plan, segments, ctx)
+    print(f"\nas rounded: final SOC {raw['final_soc']:.4f}; lowered by {check['lowered_kph']} km/h: {check['final_soc']:.4f}")
+    assert not (raw["above_floor"] and raw["final_soc_met"]), "the rounded plan's speeds alone overdraw"
+    assert check["lowered_kph"] >= 1 and check["above_floor"] and check["final_soc_met"]
+    assert [int(r["target_speed_kph"]) for r in rows] == [max(g[3] - check["lowered_kph"], 1) for g in segments]
+    one_less = [(i, a, b, max(v - check["lowered_kph"] + 1, 1)) for i, a, b, v in segments]
+    fewer = drive_sheet(plan, one_less, ctx)
+    assert not (fewer["above_floor"] and fewer["final_soc_met"]), "one km/h less lowering would do"
+    assert f"speeds {check['lowered_kph']} km/h below the plan's" in rows[-1]["note"]
