@@ -63,7 +63,7 @@ def _horizons_s(scenario: Scenario, route, own_sun: bool) -> list[float]:
     if clock.window_s is None and not scenario.race.control_stops:
         horizons = [route.length_m / speed + 3600.0 for speed in (HORIZON_SPEED_MPS, SLOWEST_SPEED_MPS)]
         # only the clear-sky tables depend on the horizon
-        return horizons if own_sun and scenario.solar.model == "clear-sky" else horizons[-1:]
+        return horizons if own_sun and scenario.solar.model in ("clear-sky", "weather") else horizons[-1:]
     if clock.window_s is None:
         return [route.length_m / HORIZON_SPEED_MPS + 86400.0]
     hours = (clock.window_s[1] - clock.window_s[0]) / 3600.0
@@ -174,7 +174,8 @@ def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=N
                 raise
             continue
         if last or plan.time_s[-1] <= horizon_s - 3600.0:
-            return plan
+            break
+    ctx.model.solar_model.check_plan_times(plan.time_s)
     return plan
 
 

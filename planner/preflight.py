@@ -127,6 +127,11 @@ def check_on_route(scenario, route) -> None:
             f"{readable(needed_gb, 2)} GB; give route.step_m of at least {readable(route.length_m / MAX_NODES, 2)} m "
             f"(at most {MAX_NODES:,} nodes)."
         )
+    if scenario.solar.model == "weather":
+        from .weather import read_weather
+
+        weather = read_weather(scenario.solar.file).on_route(route)
+        weather.check_starts(scenario.race.start)
     stops = sorted(scenario.race.control_stops, key=lambda stop: stop.distance_km)
     for index, stop in enumerate(stops):
         if stop.distance_km * 1000.0 >= route.length_m:

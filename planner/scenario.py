@@ -177,12 +177,13 @@ class Solar:
     tests.
     """
 
-    model: str                        # "constant" | "clear-sky" | "table"
+    model: str                        # "constant" | "clear-sky" | "table" | "weather"
     power_w: float = 800.0            # constant: power into the battery bus [W]
     array_area_m2: float = 4.0        # clear-sky / irradiance table [m^2]
     array_efficiency: float = 0.24    # array and MPPT, irradiance -> bus [-]
     array_tilt_deg: float = 0.0       # tilt of the array from horizontal while driving [deg]
-    file: Path | None = None          # table: forecast CSV
+    file: Path | None = None          # table: forecast CSV; weather: weather file
+    member: str | None = None         # weather: the ensemble member (None: the members' mean)
     # array temperature (optional): relative change of array_efficiency per K above 25 degC
     temperature_coefficient_per_k: float | None = None
     cell_temperature_model: str = "faiman"
@@ -337,7 +338,7 @@ class _Key:
     unit: str = ""                 # for describe_scenario
 
 
-_SOLAR_MODELS = ("constant", "clear-sky", "table")
+_SOLAR_MODELS = ("constant", "clear-sky", "table", "weather")
 _TRANSCRIPTIONS = ("trapezoidal", "hermite-simpson")
 
 #: Every section and key a scenario may hold.
@@ -394,6 +395,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "array_efficiency": _Key("number", _EFFICIENCY),
         "array_tilt_deg": _Key("number", _TILT, unit="deg"),
         "file": _Key("path"),
+        "member": _Key("string"),
         "temperature_coefficient_per_k": _Key("number", _Interval(-0.05, 0.05, True, True), unit="1/K"),
         "cell_temperature_model": _Key("choice", choices=("faiman",)),
         "u0_w_per_m2k": _Key("number", _Interval(0.0, 1000.0, False, True), unit="W/m^2/K"),
@@ -446,7 +448,7 @@ _REQUIRED: dict[str, str] = {
     "car.drive_efficiency": "battery to wheel while driving, in (0, 1]",
     "car.max_drive_power_w": "the motor's largest power at the wheel, in W",
     "battery.capacity_wh": "the usable capacity, in Wh",
-    "solar.model": '"constant", "clear-sky" or "table"',
+    "solar.model": '"constant", "clear-sky", "table" or "weather"',
 }
 
 #: The [solar] keys each sun model needs, and those it takes optionally.
@@ -454,6 +456,7 @@ _SOLAR_NEEDS: dict[str, tuple[str, ...]] = {
     "constant": ("power_w",),
     "clear-sky": ("array_area_m2", "array_efficiency"),
     "table": ("file", "array_area_m2", "array_efficiency"),
+    "weather": ("file", "array_area_m2", "array_efficiency"),
 }
 #: The array-temperature keys: they need the irradiance, which a constant power lacks.
 _TEMPERATURE_KEYS = ("temperature_coefficient_per_k", "cell_temperature_model", "u0_w_per_m2k", "u1_w_s_per_m3k")
@@ -461,6 +464,7 @@ _SOLAR_TAKES: dict[str, tuple[str, ...]] = {
     "constant": (),
     "clear-sky": ("array_tilt_deg",) + _TEMPERATURE_KEYS,
     "table": _TEMPERATURE_KEYS,
+    "weather": ("array_tilt_deg", "member") + _TEMPERATURE_KEYS,
 }
 _SOLAR_KEY_MEANING: dict[str, str] = {
     "power_w": "the array's power into the battery bus, in W",
@@ -1279,10 +1283,10 @@ def _check_applicable(reader: _Reader, raw: dict[str, dict], solar_model: str, s
                 f"{reader.name(f'race.{key}', race[key])} applies only to races with stops "
                 "(race.driving_window or race.control_stops), and this one has none; remove it"
             )
-    if "stationary_tilt_deg" in race and solar_model != "clear-sky":
+    if "stationary_tilt_deg" in race and solar_model not in ("clear-sky", "weather"):
         reader.fail(
             f"{reader.name('race.stationary_tilt_deg', race['stationary_tilt_deg'])} applies only "
-            f'to solar.model = "clear-sky" (the parked array turned to the sun), not "{solar_model}"; remove it'
+            f'to solar.model = "clear-sky" or "weather" (the parked array turned to the sun), not "{solar_model}"; remove it'
         )
     environment = raw["environment"]
     if "wind_file" in environment:
@@ -1326,8 +1330,8 @@ def _build(data: Any, reader: _Reader, overrides: list[str] | dict | None) -> Sc
         given=frozenset(given),
     )
     _check_lift(reader, scenario, raw["car"])
-    if scenario.solar.model == "clear-sky":
-        _require_clock(reader, scenario.race, raw["race"].get("start"), 'solar.model = "clear-sky"')
+    if scenario.solar.model in ("clear-sky", "weather"):
+        _require_clock(reader, scenario.race, raw["race"].get("start"), f'solar.model = "{scenario.solar.model}"')
     if scenario.race.driving_window is not None:
         _require_clock(reader, scenario.race, raw["race"].get("start"), "race.driving_window")
     race = scenario.race
@@ -1542,6 +1546,9 @@ def _describe_solar(solar: Solar, mark: _Marks) -> list[str]:
             return [f"solar: table {solar.file} of the array's power"]
         return [f"solar: table {solar.file}, {array}"]
     tilt = f"tilt {_quantity(solar.array_tilt_deg, 'deg')}{mark('solar.array_tilt_deg')}"
+    if solar.model == "weather":
+        member = f"member {solar.member}" if solar.member is not None else "the mean of its members (if any)"
+        return [f"solar: weather file {solar.file} ({member}), {array}, {tilt}"]
     return [f"solar: clear-sky, {array}, {tilt}"]
 
 

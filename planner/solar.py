@@ -61,12 +61,21 @@ GROUND_ALBEDO = 0.25
 HEADING_STEP_M = 2_000.0
 #: Width over which the beam on a tilted array is clipped at zero [W m^-2].
 BEAM_CLIP_SMOOTHING_W_M2 = 0.5
+#: Weather files: clear sky below which the clear-sky index is regularised [W m^-2].
+CLEAR_SKY_INDEX_FLOOR_W_M2 = 20.0
+#: Weather files: sub-steps of the clear sky's mean over a period [s].
+WEATHER_SUBSTEP_S = 300.0
+#: Weather files: finest distance step of the grid [m].
+WEATHER_MIN_DISTANCE_STEP_M = 5_000.0
+#: Cloud cover to GHI (Larson et al. 2016): the share of the clear sky left under full cover [%].
+CLOUD_COVER_OFFSET_PERCENT = 35.0
 
 __all__ = [
     "SolarModel",
     "ConstantSolar",
     "ClearSkySolar",
     "TableSolar",
+    "WeatherSolar",
     "GridSpline",
     "GridTable",
     "read_grid_table",
@@ -259,6 +268,15 @@ class SolarModel:
         return float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(times)))
 
 
+    def check_plan_times(self, time_s) -> None:
+        """Refuse a plan whose clock the model does not cover; every time is covered here.
+
+        Parameters
+        ----------
+        time_s : the plan's clock, seconds since the start [s]
+        """
+
+
 class ConstantSolar(SolarModel):
     """The same power day and night, driving or parked (INTERFACE.md, ``model = "constant"``).
 
@@ -333,8 +351,13 @@ def _clear_sky(zenith, turbidity, altitude, timestamps) -> dict:
 
 
 def _plane_of_array(zenith, azimuth, sky, tilt_deg, surface_azimuth_deg) -> np.ndarray:
-    """Irradiance on an array of tilt and azimuth, isotropic sky [W m^-2]."""
+    """Irradiance on an array of tilt and azimuth, isotropic sky [W m^-2]; a flat array sees GHI."""
     import pvlib
+
+    if np.isscalar(tilt_deg) and tilt_deg == 0.0:
+        # the same as the transposition where dhi = ghi - dni cos(z) (Ineichen's clear sky),
+        # and the file's own GHI where a weather file's three columns do not close
+        return np.nan_to_num(np.asarray(sky["ghi"], dtype=float), nan=0.0)
 
     total = pvlib.irradiance.get_total_irradiance(
         surface_tilt=tilt_deg,
@@ -413,6 +436,7 @@ class ClearSkySolar(SolarModel):
     stationary_tilt_deg : array tilt while parked, facing the sun [deg]
     distance_step_m : grid spacing along the route [m]
     time_step_s : grid spacing in time [s]
+    distance_grid_m : the grid along the route instead, beyond both ends [m]
     """
 
     time_dependent = True
@@ -428,6 +452,7 @@ class ClearSkySolar(SolarModel):
         stationary_tilt_deg: float = 0.0,
         distance_step_m: float = CLEAR_SKY_DISTANCE_STEP_M,
         time_step_s: float = CLEAR_SKY_TIME_STEP_S,
+        distance_grid_m: np.ndarray | None = None,
     ):
         self.route = route
         self.race_start = race_start
@@ -435,7 +460,11 @@ class ClearSkySolar(SolarModel):
         self.power_per_irradiance_m2 = float(array_area_m2) * float(array_efficiency)
         self.array_tilt_deg = float(array_tilt_deg)
         self.stationary_tilt_deg = float(stationary_tilt_deg)
-        self.distance_grid_m = _clear_sky_distance_grid(float(route.length_m), distance_step_m)
+        self.distance_grid_m = (
+            _clear_sky_distance_grid(float(route.length_m), distance_step_m)
+            if distance_grid_m is None
+            else np.asarray(distance_grid_m, dtype=float)
+        )
         self.time_grid_s = _clear_sky_time_grid(self.horizon_s, time_step_s)
         #: Times the splines cover; outside them the power is zero [s].
         self.valid_time_s = (float(self.time_grid_s[0]), float(self.time_grid_s[-1]))
@@ -516,6 +545,142 @@ class ClearSkySolar(SolarModel):
         else:
             irradiance = _plane_of_array(zenith, azimuth, sky, 0.0, 180.0)
         return irradiance.reshape(distance.shape) * self.power_per_irradiance_m2
+
+
+class WeatherSolar(ClearSkySolar):
+    """The sun of a weather file along the route, on the array's plane (``model = "weather"``).
+
+    The file (:mod:`planner.weather`) gives each location's mean irradiance over each
+    period.  Each mean is turned into a clear-sky index, its ratio to the mean over the
+    same period of the clear sky at that location (:class:`ClearSkySolar`'s Ineichen sky,
+    averaged on ``WEATHER_SUBSTEP_S`` sub-steps), per component (GHI, and DNI and DHI when
+    the file has them).  The indices are interpolated linearly between locations (held
+    beyond the first and last) and between the periods' midpoints, and multiply the clear
+    sky on the clear-sky model's grid; so the diurnal shape inside a period is the sun's,
+    and a file equal to the clear sky gives the clear sky.  Where the clear sky is below
+    ``CLEAR_SKY_INDEX_FLOOR_W_M2`` (the sun at the horizon) the index is
+    ``(file + floor - clear) / floor``: 1 where the file equals the clear sky, without
+    the ratio's blow-up at sunrise.
+
+    Without DNI and DHI the sky's GHI is split by Erbs' model (``pvlib.irradiance.erbs``)
+    for a tilted array.  A file with ``cloud_opacity`` and no ``ghi`` scales the clear
+    sky's GHI by the linear cloud-cover model of Larson et al. (2016), as pvlib's former
+    forecast module did (``cloud_cover_to_ghi_linear``): ``ghi = ghi_clear (offset + (100
+    - offset)(1 - cloud/100)) / 100`` with ``offset = CLOUD_COVER_OFFSET_PERCENT`` (35 %),
+    then Erbs' split.  Transposition, the car's heading and the parked array turned to the
+    sun are :class:`ClearSkySolar`'s (pvlib's isotropic sky); a flat array sees GHI.
+
+    The grid along the route passes through every location (so the splines pass through
+    the file's values there) and splits each stretch between two locations into at least
+    two steps (the cubic's overshoot at a sharp change of the sky settles over them), of
+    at most ``CLEAR_SKY_DISTANCE_STEP_M``, where the stretch is longer than
+    ``WEATHER_MIN_DISTANCE_STEP_M``; its time step is the clear sky's or the shortest
+    period, whichever is shorter.
+
+    The race must stay inside the file's span: a start outside it is refused here, a plan
+    whose clock leaves it by :meth:`check_plan_times`.
+
+    Parameters
+    ----------
+    route : a :class:`planner.route.Route` with coordinates
+    race_start : start of the race, with a time zone
+    horizon_s : latest time the race may need [s]
+    array_area_m2 : array area [m^2]
+    array_efficiency : array and MPPT, irradiance to bus [-]
+    weather : a :class:`planner.weather.WeatherTable` (placed on the route here)
+    member : the ensemble member to use, or None for the mean over the members
+    array_tilt_deg : array tilt while driving, facing the heading [deg]
+    stationary_tilt_deg : array tilt while parked, facing the sun [deg]
+    """
+
+    def __init__(self, route, race_start, horizon_s, array_area_m2, array_efficiency, weather, member=None,
+                 array_tilt_deg: float = 0.0, stationary_tilt_deg: float = 0.0):
+        self.weather = weather.on_route(route)
+        weather.check_starts(race_start)
+        self.member = member
+        self.indices = _clear_sky_indices(weather, route, race_start, member)
+        super().__init__(
+            route, race_start, horizon_s, array_area_m2, array_efficiency, array_tilt_deg=array_tilt_deg,
+            stationary_tilt_deg=stationary_tilt_deg, distance_grid_m=_weather_distance_grid(weather, route),
+            time_step_s=min(CLEAR_SKY_TIME_STEP_S, float(np.min(weather.period_s))),
+        )
+
+    def _sun_and_sky(self, distance_m: np.ndarray, time_s: np.ndarray):
+        """Sun position [deg] and the file's sky {ghi, dni, dhi} [W m^-2] per point."""
+        import pvlib
+
+        zenith, azimuth, clear = super()._sun_and_sky(distance_m, time_s)
+        places = np.clip(distance_m, 0.0, self.route.length_m)
+        index = {
+            name: self.weather.interpolate(values, places, time_s, self.race_start)
+            for name, values in self.indices.items()
+        }
+        sky = {"ghi": index["ghi"] * clear["ghi"]}
+        if "dni" in index:
+            sky["dni"], sky["dhi"] = index["dni"] * clear["dni"], index["dhi"] * clear["dhi"]
+        else:
+            day = np.asarray(_timestamps(self.race_start, time_s).dayofyear, dtype=float)
+            split = pvlib.irradiance.erbs(sky["ghi"], zenith, day)
+            sky["dni"] = np.nan_to_num(np.asarray(split["dni"], dtype=float), nan=0.0)
+            sky["dhi"] = np.nan_to_num(np.asarray(split["dhi"], dtype=float), nan=0.0)
+        return zenith, azimuth, sky
+
+    def check_plan_times(self, time_s) -> None:
+        """Refuse a plan whose clock leaves the file's span (:class:`InputError`)."""
+        self.weather.check_covers(self.race_start, time_s)
+
+
+def _weather_distance_grid(weather, route) -> np.ndarray:
+    """Grid along the route through the locations, 0 and the finish, one step beyond each end [m]."""
+    length = max(float(route.length_m), 1.0)
+    nodes = np.unique(np.concatenate([[0.0, length], np.clip(weather.distance_m, 0.0, length)]))
+    pieces = [nodes[:1]]
+    for low, high in zip(nodes[:-1], nodes[1:]):
+        gap = high - low
+        steps = math.ceil(gap / CLEAR_SKY_DISTANCE_STEP_M)
+        if gap > WEATHER_MIN_DISTANCE_STEP_M:
+            steps = max(steps, 2)
+        pieces.append(np.linspace(low, high, max(steps, 1) + 1)[1:])
+    inner = np.concatenate(pieces)
+    if inner.size < 4:
+        inner = np.linspace(0.0, length, 4)
+    return np.concatenate([[inner[0] - (inner[1] - inner[0])], inner, [inner[-1] + (inner[-1] - inner[-2])]])
+
+
+def _period_clear_sky(weather, route, race_start) -> dict[str, np.ndarray]:
+    """Mean clear sky {ghi, dni, dhi} over each period at each location, shape (locations, periods) [W m^-2]."""
+    periods = weather.period_s.size
+    substeps = max(1, int(math.ceil(float(np.max(weather.period_s)) / WEATHER_SUBSTEP_S)))
+    fractions = (np.arange(substeps) + 0.5) / substeps
+    start_s = np.array([(start - race_start).total_seconds() for start in weather.period_start])
+    times = (start_s[:, None] + weather.period_s[:, None] * fractions[None, :]).ravel()
+    locations = weather.latitude_deg.size
+    altitude = np.asarray(route.elevation_at(np.clip(weather.distance_m, 0.0, route.length_m)), dtype=float)
+    altitude = np.broadcast_to(altitude, (locations,))
+    timestamps = _timestamps(race_start, np.tile(times, locations))
+    places = np.repeat(np.arange(locations), times.size)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*dayofyear is deprecated.*")
+        zenith, _, turbidity = _sun_and_turbidity(
+            weather.latitude_deg, weather.longitude_deg, altitude, timestamps, places
+        )
+        sky = _clear_sky(zenith, turbidity, altitude[places], timestamps)
+    return {name: values.reshape(locations, periods, substeps).mean(axis=2) for name, values in sky.items()}
+
+
+def _clear_sky_indices(weather, route, race_start, member) -> dict[str, np.ndarray]:
+    """The file's clear-sky indices per component, shape (locations, periods) [-] (see :class:`WeatherSolar`)."""
+    clear = _period_clear_sky(weather, route, race_start)
+    floor = CLEAR_SKY_INDEX_FLOOR_W_M2
+    if weather.has("ghi"):
+        names = ("ghi", "dni", "dhi") if weather.has("dni") else ("ghi",)
+        return {
+            name: (weather.values(name, member) + np.maximum(floor - clear[name], 0.0)) / np.maximum(clear[name], floor)
+            for name in names
+        }
+    cloud = weather.values("cloud_opacity", member)
+    offset = CLOUD_COVER_OFFSET_PERCENT
+    return {"ghi": (offset + (100.0 - offset) * (1.0 - cloud / 100.0)) / 100.0}
 
 
 def _heading_splines(route) -> tuple[GridSpline, GridSpline]:
@@ -864,7 +1029,26 @@ def make_solar_model(
             )
         _require_array(solar)
         return TableSolar.from_csv(solar.file, solar.array_area_m2, solar.array_efficiency)
-    raise InputError(f"solar.model '{solar.model}' is not one of \"constant\", \"clear-sky\" or \"table\".")
+    if solar.model == "weather":
+        from .weather import read_weather
+
+        _require_array(solar)
+        if race_start is None or race_start.utcoffset() is None:
+            raise InputError('race.start with a UTC offset is required by solar.model = "weather".')
+        return WeatherSolar(
+            route,
+            race_start,
+            horizon_s,
+            solar.array_area_m2,
+            solar.array_efficiency,
+            read_weather(solar.file),
+            member=getattr(solar, "member", None),
+            array_tilt_deg=solar.array_tilt_deg,
+            stationary_tilt_deg=stationary_tilt_deg,
+        )
+    raise InputError(
+        f"solar.model '{solar.model}' is not one of \"constant\", \"clear-sky\", \"table\" or \"weather\"."
+    )
 
 
 def _require_array(solar) -> None:
