@@ -29,6 +29,7 @@ from .problem import VehicleModel
 from .route import load_builtin_route, load_route
 from .scenario import Scenario, load_scenario, scenario_from_dict
 from .solar import make_solar_model
+from .timezones import solve_on_local_clock
 from .wind import make_wind_model
 
 #: Speed whose arrival time the clear sky's tables cover first [m s^-1] (36 km/h) ...
@@ -120,7 +121,7 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
             "use race.max_speed_kph for one limit"
         )
     if not scenario.route.loop:
-        return _solve_route(scenario, route, options, solar_model, wind_model)
+        return solve_on_local_clock(_solve_route, scenario, route, options, solar_model, wind_model)
     lap_m = route.length_m
     relaxed = _solve_route(scenario, route.repeated(circuit_laps(scenario, route)), options, solar_model, wind_model)
     distance = float(relaxed.distance_m[-1])

@@ -245,6 +245,9 @@ class Race:
     objective: str = "time"                   # "time" (to the finish) or "distance" (by race.end)
     end: _dt.datetime | None = None           # the deadline of a distance race
     whole_laps: bool = False                  # circuits: count only whole laps
+    clock: str = "event"                      # "event": race.start's offset; "local": each place's
+    # local clock only: UTC offsets of the start's place and of the place of each day's close [s]
+    place_offsets_s: tuple[float, ...] = ()
 
 
 @dataclass
@@ -423,6 +426,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "end": _Key("start"),
         "whole_laps": _Key("bool"),
         "loops": _Key("string"),
+        "clock": _Key("choice", choices=("event", "local")),
     },
     "solver": {
         "transcription": _Key("choice", choices=_TRANSCRIPTIONS),
@@ -1130,6 +1134,8 @@ def _build_race(reader: _Reader, raw: dict[str, Any], values: dict[str, Any]) ->
             f"{reader.name('race.max_speed_kph', raw.get('max_speed_kph', race.max_speed_kph))} "
             f"is below race.min_speed_kph = {least}; it must lie in [{least}, inf)"
         )
+    if race.clock == "local" and race.driving_window is None:
+        reader.fail('race.clock = "local" sets the driving window on each place\'s clock: it needs race.driving_window')
     if race.driving_window is not None:
         opening, closing = (int(h) * 60 + int(m) for h, m in (c.split(":") for c in race.driving_window))
         for index, stop in enumerate(race.control_stops):
@@ -1636,7 +1642,8 @@ def _describe_race(race: Race, mark: _Marks) -> list[str]:
     ]
     if race.driving_window is not None:
         opening, closing = race.driving_window
-        lines.append(f"race.driving_window: driving from {opening} to {closing} each day")
+        clock = "each place's local clock" if race.clock == "local" else "race.start's clock"
+        lines.append(f"race.driving_window: driving from {opening} to {closing} each day on {clock}")
     else:
         lines.append("race.driving_window: none (drive without stopping for the night)")
     for stop in race.control_stops:

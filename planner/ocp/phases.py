@@ -71,17 +71,24 @@ def _clock_seconds(text: str) -> float:
 class RaceClock:
     """Driving windows as elapsed seconds since the race start.
 
-    The window is on the local clock of ``race.start``'s UTC offset.  Without a window
-    there is one day, open from the start with no end.
+    The window is on the local clock of ``race.start``'s UTC offset, or (``race.clock =
+    "local"``) on the clock of the place: day ``d`` opens on the clock of the place where
+    the car stands (the start, or where day ``d - 1`` closed) and closes on the clock of
+    the place where the car is then (``place_offsets_s``, found by
+    :func:`planner.timezones.solve_on_local_clock`).  Without a window there is one day,
+    open from the start with no end.
 
     Attributes
     ----------
     start : race start with its UTC offset, or None
     window_s : (opening, closing) in seconds after local midnight, or None [s]
+    place_offsets_s : UTC offsets of the start's place, then of the place of each day's
+        close, the last repeated beyond; empty for race.start's offset everywhere [s]
     """
 
     start: _dt.datetime | None
     window_s: tuple[float, float] | None
+    place_offsets_s: tuple[float, ...] = ()
 
     @classmethod
     def from_race(cls, race) -> "RaceClock":
@@ -89,24 +96,31 @@ class RaceClock:
         window = None
         if race.driving_window is not None:
             window = tuple(_clock_seconds(text) for text in race.driving_window)
-        return cls(start=race.start, window_s=window)
+        offsets = tuple(getattr(race, "place_offsets_s", ())) if getattr(race, "clock", "event") == "local" else ()
+        return cls(start=race.start, window_s=window, place_offsets_s=offsets)
 
     def _midnight(self) -> _dt.datetime:
         return self.start.replace(hour=0, minute=0, second=0, microsecond=0)
+
+    def _window_moment_s(self, day: int, seconds: float, place: int) -> float:
+        """``seconds`` after midnight of day ``day`` on the clock of place ``place``, since the start [s]."""
+        moment = self._midnight() + _dt.timedelta(days=day, seconds=seconds)
+        if self.place_offsets_s:
+            offset = self.place_offsets_s[min(place, len(self.place_offsets_s) - 1)]
+            moment = moment.replace(tzinfo=_dt.timezone(_dt.timedelta(seconds=offset)))
+        return (moment - self.start).total_seconds()
 
     def open_s(self, day: int) -> float:
         """Opening of the window of calendar day ``day`` (0 = the start's date) [s]."""
         if self.window_s is None:
             return 0.0
-        moment = self._midnight() + _dt.timedelta(days=day, seconds=self.window_s[0])
-        return (moment - self.start).total_seconds()
+        return self._window_moment_s(day, self.window_s[0], day)
 
     def close_s(self, day: int) -> float:
         """Closing of the window of calendar day ``day`` [s]; infinite without a window."""
         if self.window_s is None:
             return math.inf
-        moment = self._midnight() + _dt.timedelta(days=day, seconds=self.window_s[1])
-        return (moment - self.start).total_seconds()
+        return self._window_moment_s(day, self.window_s[1], day + 1)
 
     @property
     def first_day(self) -> int:
