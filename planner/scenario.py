@@ -1642,8 +1642,8 @@ def _describe_race(race: Race, mark: _Marks) -> list[str]:
     ]
     if race.driving_window is not None:
         opening, closing = race.driving_window
-        clock = "each place's local clock" if race.clock == "local" else "race.start's clock"
-        lines.append(f"race.driving_window: driving from {opening} to {closing} each day on {clock}")
+        clock = " on each place's local clock" if race.clock == "local" else ""
+        lines.append(f"race.driving_window: driving from {opening} to {closing} each day{clock}")
     else:
         lines.append("race.driving_window: none (drive without stopping for the night)")
     for stop in race.control_stops:
