@@ -53,7 +53,7 @@ def models_for(scenario: Scenario, route, horizon_s: float):
     solar = make_solar_model(
         scenario.solar, route, scenario.race.start, horizon_s, stationary_tilt_deg=scenario.race.stationary_tilt_deg
     )
-    return solar, make_wind_model(scenario.environment)
+    return solar, make_wind_model(scenario.environment, route, scenario.race.start, scenario.solar.member)
 
 
 def _horizons_s(scenario: Scenario, route, own_sun: bool) -> list[float]:
@@ -152,7 +152,8 @@ def solve(scenario: Scenario, route=None, options: SolveOptions | None = None, s
 
 def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None) -> Plan:
     """:func:`solve` on one route as given (a circuit laid out already)."""
-    if (scenario.environment.wind_speed_mps or scenario.environment.wind_file) and not route.has_coordinates:
+    environment = scenario.environment
+    if (environment.wind_speed_mps or environment.wind_file or environment.weather_file) and not route.has_coordinates:
         raise InputError(
             f"{scenario.source or 'scenario'}: wind needs the car's heading, but route "
             f"{route.name or route.source} has no latitude_deg/longitude_deg."
@@ -176,7 +177,8 @@ def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=N
             continue
         if last or plan.time_s[-1] <= horizon_s - 3600.0:
             break
-    ctx.model.solar_model.check_plan_times(plan.time_s)
+    for weather in (ctx.model.solar_model, ctx.model.wind_model):
+        getattr(weather, "check_plan_times", lambda time_s: None)(plan.time_s)
     return plan
 
 

@@ -214,6 +214,7 @@ class Environment:
     wind_speed_mps: float = 0.0
     wind_from_deg: float = 0.0
     wind_file: Path | None = None     # table of wind against time and distance
+    weather_file: Path | None = None  # wind and air temperature from a weather file
 
     @property
     def density(self) -> float:
@@ -411,6 +412,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "wind_speed_mps": _Key("number", _Interval(0.0, 100.0, True, True), unit="m/s"),
         "wind_from_deg": _Key("number", _DIRECTION, unit="deg"),
         "wind_file": _Key("path"),
+        "weather_file": _Key("path"),
     },
     "race": {
         "start": _Key("start"),
@@ -1094,6 +1096,8 @@ def _check_losses(reader: _Reader, raw: dict[str, dict], battery: Battery, solar
 
 
 def _build_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, Any], cells: bool = False) -> Environment:
+    if "weather_file" in values:
+        return _weather_environment(reader, raw, values)
     gas = [key for key in ("air_pressure_pa", "air_temperature_k") if key in values]
     if cells and gas == ["air_temperature_k"]:
         # the air's temperature for the array's cells alone; the density stays as given
@@ -1115,6 +1119,49 @@ def _build_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, A
 
         density = air_density(environment.air_pressure_pa, environment.air_temperature_k)
         environment.air_density_kg_m3 = float(density)
+    return environment
+
+
+#: Sea-level standard pressure, for a weather file's air without a pressure [Pa].
+STANDARD_PRESSURE_PA = 101_325.0
+
+
+def _weather_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, Any]) -> Environment:
+    """The environment of ``weather_file``: its wind (read by the wind model) and air.
+
+    The car model takes one air density: that of the file's mean ``air_temp`` over all its
+    rows, at ``air_pressure_pa`` (or the file's mean ``surface_pressure``, or 101,325 Pa),
+    ideal gas; the same mean temperature is the cells' air.
+    """
+    from .weather import read_weather
+
+    for key in ("wind_speed_mps", "wind_from_deg", "wind_file"):
+        if key in values:
+            reader.fail(
+                f"{reader.name(f'environment.{key}', raw[key])} and environment.weather_file are both given; "
+                "the weather file gives the wind"
+            )
+    weather = read_weather(values["weather_file"])
+    has_wind = weather.has("wind_speed_10m") and weather.has("wind_direction_10m")
+    if not has_wind and not weather.has("air_temp"):
+        reader.fail(
+            f"environment.weather_file {weather.source} has neither wind_speed_10m with wind_direction_10m "
+            "nor air_temp; give a file with the wind or the air temperature"
+        )
+    environment = Environment(**values)
+    if weather.has("air_temp"):
+        for key in ("air_temperature_k", "air_density_kg_m3"):
+            if key in values:
+                reader.fail(
+                    f"{reader.name(f'environment.{key}', raw[key])} and environment.weather_file (with air_temp) "
+                    "are both given; the file gives the air's temperature"
+                )
+        pressure = values.get("air_pressure_pa")
+        if pressure is None:
+            pressure = 100.0 * float(weather.columns["surface_pressure"].mean()) if weather.has("surface_pressure") else STANDARD_PRESSURE_PA
+        environment.air_temperature_k = float(weather.columns["air_temp"].mean()) + 273.15
+        environment.air_pressure_pa = float(pressure)
+        environment.air_density_kg_m3 = float(air_density(environment.air_pressure_pa, environment.air_temperature_k))
     return environment
 
 
@@ -1622,7 +1669,9 @@ def _describe_environment(environment: Environment, mark: _Marks) -> list[str]:
                     f"{_quantity(environment.air_temperature_k, 'K')})")
     else:
         density += mark("environment.air_density_kg_m3")
-    if environment.wind_file is not None:
+    if environment.weather_file is not None:
+        wind = f"wind from weather file {environment.weather_file} (at the car's height, 1/7 power law)"
+    elif environment.wind_file is not None:
         wind = f"wind from file {environment.wind_file}"
     else:
         speed = _quantity(environment.wind_speed_mps, "m/s") + mark("environment.wind_speed_mps")

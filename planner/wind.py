@@ -23,7 +23,16 @@ from . import mathops as m
 from .errors import InputError
 from .solar import GridSpline, read_grid_table
 
-__all__ = ["WindModel", "ConstantWind", "TableWind", "wind_velocity", "make_wind_model"]
+__all__ = ["WindModel", "ConstantWind", "TableWind", "wind_velocity", "weather_wind", "make_wind_model"]
+
+#: Height of the wind that acts on the car [m]: about half a solar car's height, where the
+#: bulk of its frontal area sits (an assumption of this project).
+CAR_WIND_HEIGHT_M = 0.5
+#: Height of a weather file's wind [m].
+WEATHER_WIND_HEIGHT_M = 10.0
+#: Exponent of the wind profile power law over open level ground, u(z) ~ z^(1/7)
+#: (Peterson and Hennessey 1978, J. Appl. Meteorol. 17, 390-394) [-].
+WIND_PROFILE_EXPONENT = 1.0 / 7.0
 
 
 def wind_velocity(speed_mps, from_deg):
@@ -129,12 +138,78 @@ class TableWind(WindModel):
         return self._east(distance_m, time_s), self._north(distance_m, time_s)
 
 
-def make_wind_model(environment) -> WindModel:
+def weather_wind(path, route, race_start, member=None) -> WindModel:
+    """The wind of a weather file at the car's height, as a table over (distance, time).
+
+    The file's ``wind_speed_10m`` is brought from ``WEATHER_WIND_HEIGHT_M`` down to
+    ``CAR_WIND_HEIGHT_M`` by the power law with exponent ``WIND_PROFILE_EXPONENT``
+    (0.5 m: 0.65 of the 10 m wind); the direction is kept.  The table's distances are the
+    locations' places on the route and its times the periods' midpoints
+    (:mod:`planner.weather`); the components are splined as :class:`TableWind` does.
+    Without ``wind_speed_10m`` and ``wind_direction_10m`` the air is calm.
+
+    Parameters
+    ----------
+    path : the weather file
+    route : the route, with coordinates
+    race_start : the race's start, with a time zone
+    member : the ensemble member, or None for the mean over the members
+
+    Raises
+    ------
+    InputError : the file is malformed, a location is far from the route
+    """
+    from .solar import GridTable
+    from .weather import read_weather
+
+    weather = read_weather(path)
+    if not (weather.has("wind_speed_10m") and weather.has("wind_direction_10m")):
+        return ConstantWind(0.0, 0.0)
+    weather.on_route(route)
+    weather.check_starts(race_start)
+    scale = (CAR_WIND_HEIGHT_M / WEATHER_WIND_HEIGHT_M) ** WIND_PROFILE_EXPONENT
+    speed = weather.values("wind_speed_10m", member) * scale
+    from_deg = weather.values("wind_direction_10m", member)
+    if member is None and len(weather.members) > 1:
+        # the members' mean wind is the mean of their velocities, not of their angles
+        east, north = wind_velocity(weather.columns["wind_speed_10m"], weather.columns["wind_direction_10m"])
+        east, north = east.mean(axis=0), north.mean(axis=0)
+        speed = np.hypot(east, north) * scale
+        from_deg = np.degrees(np.arctan2(-east, -north)) % 360.0
+    distance = weather.distance_m if weather.distance_m.size > 1 else None
+    table = GridTable(
+        distance_m=distance,
+        time_s=weather.midpoints_s(race_start),
+        columns={"speed_mps": speed, "from_deg": from_deg},
+    )
+    if table.time_s.size == 1:
+        table.time_s = np.array([table.time_s[0] - 1.0, table.time_s[0] + 1.0])
+        table.columns = {name: np.repeat(values, 2, axis=1) for name, values in table.columns.items()}
+    wind = WeatherWind(table, source=weather.source)
+    wind.weather, wind.race_start = weather, race_start
+    return wind
+
+
+class WeatherWind(TableWind):
+    """A weather file's wind (:func:`weather_wind`): a table that refuses a plan beyond the file."""
+
+    weather = None
+    race_start = None
+
+    def check_plan_times(self, time_s) -> None:
+        """Refuse a plan whose clock leaves the file's span (:class:`InputError`)."""
+        self.weather.check_covers(self.race_start, time_s)
+
+
+def make_wind_model(environment, route=None, race_start=None, member=None) -> WindModel:
     """The wind model a scenario asks for.
 
     Parameters
     ----------
     environment : :class:`planner.scenario.Environment`
+    route : the route (a weather file's wind needs it)
+    race_start : the race's start (a weather file's wind needs it)
+    member : a weather file's ensemble member, or None for the members' mean
 
     Returns
     -------
@@ -145,6 +220,8 @@ def make_wind_model(environment) -> WindModel:
     ------
     InputError : a wind key is wrong, or the table is malformed
     """
+    if getattr(environment, "weather_file", None) is not None:
+        return weather_wind(environment.weather_file, route, race_start, member)
     if environment.wind_file is not None:
         if environment.wind_speed_mps:
             raise InputError(

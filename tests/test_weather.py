@@ -318,3 +318,44 @@ def test_a_plan_that_outlasts_the_file_exits_2(tmp_path, capsys):
     print(message)
     assert code == 2 and "forecast.csv" in message and "plan's clock reaches" in message
     assert not (tmp_path / "out" / "profile.csv").exists()
+
+
+# --------------------------------------------------------------------------------------
+# Wind and air from the file
+# --------------------------------------------------------------------------------------
+def test_wind_and_air_from_the_file_are_the_constant_wind_at_the_cars_height(tmp_path):
+    """A file with a steady 6 m/s east wind at 10 m and 35 degC gives the plan of a
+    constant 6 (0.5 / 10)^(1/7) m/s wind from 90 deg in air of 101,325 Pa / (287 J/kg/K x
+    308.15 K) (the power law of Peterson and Hennessey 1978, written out here).  Catches a
+    wind taken at 10 m, a direction read as "towards", a temperature in the wrong unit."""
+    weather = write_short(tmp_path / "forecast.csv")
+    pd.read_csv(weather).assign(wind_speed_10m=6.0, wind_direction_10m=90.0, air_temp=35.0).to_csv(weather, index=False)
+    base = race({"model": "constant", "power_w": 800.0})
+    base["solar"] = {"model": "constant", "power_w": 800.0}
+    from_file = scenario_from_dict({**base, "environment": {"weather_file": str(weather)}})
+    written = scenario_from_dict({**base, "environment": {
+        "wind_speed_mps": 6.0 * (0.5 / 10.0) ** (1.0 / 7.0), "wind_from_deg": 90.0,
+        "air_pressure_pa": 101_325.0, "air_temperature_k": 308.15}})
+    assert from_file.environment.density == pytest.approx(101_325.0 / (287.0 * 308.15), rel=1e-3)
+    options = SolveOptions(quiet=True, step_m=2_000.0)
+    plans = [solve(scenario, SHORT_ROUTE, options) for scenario in (from_file, written)]
+    for plan in plans:
+        check_plan(plan)
+    gap = abs(plans[0].time_s[-1] - plans[1].time_s[-1]) / plans[1].time_s[-1]
+    print(f"\narrival {plans[0].time_s[-1]:.3f} s from the file, {plans[1].time_s[-1]:.3f} s written out ({gap:.1e})")
+    assert gap <= 1e-5
+    calm = solve(scenario_from_dict(base), SHORT_ROUTE, options)
+    assert calm.time_s[-1] < plans[0].time_s[-1], "an east wind on an eastward route is a headwind"
+
+
+def test_a_weather_file_and_a_constant_wind_are_not_both_given(tmp_path):
+    weather = write_short(tmp_path / "forecast.csv")
+    pd.read_csv(weather).assign(wind_speed_10m=6.0, wind_direction_10m=90.0).to_csv(weather, index=False)
+    data = race({})
+    data["solar"] = {"model": "constant", "power_w": 800.0}
+    data["environment"] = {"weather_file": str(weather), "wind_speed_mps": 3.0}
+    with pytest.raises(InputError, match="environment.wind_speed_mps = 3.0 and environment.weather_file are both given"):
+        scenario_from_dict(data)
+    data["environment"] = {"weather_file": str(write_short(tmp_path / "sunny.csv"))}
+    with pytest.raises(InputError, match="has neither wind_speed_10m"):
+        scenario_from_dict(data)
