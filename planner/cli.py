@@ -38,7 +38,34 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("scenario", type=Path)
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     commands.add_parser("routes", help="list the built-in routes")
+    _sweep_parser(commands)
     return parser
+
+
+def _sweep_parser(commands) -> None:
+    sweep = commands.add_parser("sweep", help="many plans: grids of keys and weather members; writes sweep.csv")
+    sweep.add_argument("scenario", type=Path)
+    sweep.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...|KEY=START:STOP:STEP")
+    sweep.add_argument("--members", action="store_true", help="one case per member of the weather file, and the mean")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, tcp://HOST:PORT (default: local processes)")
+    sweep.add_argument("--workers", type=int, help="local processes (default: the machine's cores)")
+    sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    sweep.add_argument("--no-plot", action="store_true", help="do not write sweep.png")
+    sweep.add_argument("--out", type=Path, required=True, help="output folder (created if needed)")
+
+
+def _command_sweep(args) -> int:
+    from .sweep import run_sweep
+
+    if not args.grid and not args.members:
+        raise InputError("planner sweep needs at least one --grid KEY=... or --members.")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers {args.workers}: give at least 1 process.")
+    check_output_folder(args.out)
+    result = run_sweep(args.scenario, args.grid, args.out, members=args.members, scheduler=args.scheduler,
+                       workers=args.workers, overrides=args.overrides, plot=not args.no_plot)
+    print(f"{len(result['ran'])} cases run, {result['skipped']} already in {args.out / 'sweep.csv'}; wrote {args.out}")
+    return 0
 
 
 def _warn(sentence: str) -> None:
@@ -120,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
             return _command_routes()
         if args.command == "check":
             return _command_check(args)
+        if args.command == "sweep":
+            return _command_sweep(args)
         return _command_solve(args)
     except PlannerError as error:
         print(f"planner: {_message(error, args)}", file=sys.stderr)
