@@ -124,3 +124,38 @@ def test_a_bad_grid_exits_2(tmp_path, capsys):
     errors = capsys.readouterr().err.strip().splitlines()
     assert len(errors) == 3 and all(line.startswith("planner: ") for line in errors)
     assert "weather" in errors[2]
+
+
+@pytest.mark.slow
+def test_members_give_a_plan_each_and_the_mean_plan_on_every_member(tmp_path):
+    """A two-member file (the clear sky, and 30 % of it): one plan per member and one for
+    the mean, which spends the battery to its floor; re-simulated on the clear member it
+    finishes above the floor, on the cloudy one below it.  The sun's energy is linear in
+    the file's values, so the two members' re-simulated final SOC average to the mean
+    plan's (1e-3): this catches the mean plan re-simulated on the wrong member, or a
+    "mean" that is not the members' mean."""
+    route = tmp_path / "route.csv"
+    pd.DataFrame({"latitude_deg": SHORT_ROUTE.latitude_deg, "longitude_deg": SHORT_ROUTE.longitude_deg,
+                  "elevation_m": SHORT_ROUTE.elevation_m}).to_csv(route, index=False)
+    clear = pd.read_csv(write_weather(tmp_path / "clear.csv", route=SHORT_ROUTE, locations=3))
+    cloudy = clear.assign(ghi=0.3 * clear["ghi"], dni=0.3 * clear["dni"], dhi=0.3 * clear["dhi"])
+    pd.concat([clear.assign(member="sunny"), cloudy.assign(member="cloudy")]).to_csv(tmp_path / "ensemble.csv", index=False)
+    scenario = tmp_path / "race.toml"
+    scenario.write_text(
+        '[route]\nfile = "route.csv"\nstep_m = 1000\n'
+        "[car]\n" + "".join(f"{key} = {value}\n" for key, value in CHALLENGER_CAR.items())
+        + "[battery]\ncapacity_wh = 150\n"
+        '[solar]\nmodel = "weather"\nfile = "ensemble.csv"\narray_area_m2 = 4.0\narray_efficiency = 0.24\n'
+        '[race]\nstart = "2023-10-22T10:00:00+09:30"\n'
+    )
+    run_sweep(scenario, [], tmp_path / "out", members=True, workers=2, plot=False)
+    rows = {row["member"]: row for row in read_sweep(tmp_path / "out" / "sweep.csv")}
+    assert set(rows) == {"mean", "sunny", "cloudy"}
+    assert_plans(rows.values())
+    assert float(rows["sunny"]["total_time_s"]) < float(rows["mean"]["total_time_s"]) < float(rows["cloudy"]["total_time_s"])
+    ensemble = {row["member"]: row for row in read_sweep(tmp_path / "out" / "ensemble.csv")}
+    print(f"\nmean plan final SOC {rows['mean']['final_soc']}; on the members: "
+          + ", ".join(f"{m} {r['final_soc']} ({r['finishes']})" for m, r in ensemble.items()))
+    assert ensemble["sunny"]["finishes"] == "yes" and ensemble["cloudy"]["finishes"] == "no"
+    average = 0.5 * (float(ensemble["sunny"]["final_soc"]) + float(ensemble["cloudy"]["final_soc"]))
+    assert average == pytest.approx(float(rows["mean"]["final_soc"]), abs=1e-3)
