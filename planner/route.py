@@ -828,21 +828,58 @@ def _read_gpx(text: str, label: str) -> _RawProfile:
     if len(points) < 2:
         raise InputError(f"{label}: a route needs at least 2 track or route points, found {len(points)}.")
     where = [f"{kind} {i}" for i in range(1, len(points) + 1)]
-    for place, point in zip(where, points):
-        if point.elevation is None:
-            raise InputError(f"{label} {place}: has no <ele> elevation.")
-    elevation = np.array([p.elevation for p in points], dtype=float)
     latitude = np.array([p.latitude for p in points], dtype=float)
     longitude = np.array([p.longitude for p in points], dtype=float)
-    for column, values in (("latitude", latitude), ("longitude", longitude), ("<ele>", elevation)):
+    for column, values in (("latitude", latitude), ("longitude", longitude)):
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             raise InputError(f"{label} {where[bad[0]]}: {column} is not a finite number.")
     _require_coordinate_ranges(latitude, longitude, label, where)
-    _require_elevation_range(elevation, label, where)
     report = [f"Read {len(points)} points from {label} ({what})."]
+    missing = np.array([p.elevation is None for p in points])
+    elevation = np.array([np.nan if p.elevation is None else p.elevation for p in points], dtype=float)
+    bad = np.flatnonzero(~missing & ~np.isfinite(elevation))
+    if bad.size:
+        raise InputError(f"{label} {where[bad[0]]}: <ele> is not a finite number.")
+    if missing.any():
+        elevation = _repaired_elevation(elevation, missing, latitude, longitude, label, where, kind, report)
+    _require_elevation_range(elevation, label, where)
     return _RawProfile(label=label, elevation=elevation, latitude=latitude, longitude=longitude,
                        where=where, report=report)
+
+
+def _repaired_elevation(elevation, missing, latitude, longitude, label, where, kind, report) -> np.ndarray:
+    """Elevations of the first (or last) points without ``<ele>``, filled in and reported.
+
+    A track whose first points have no elevation (a public ASC 2026 track starts so) is
+    not refused: those points take the first elevation given, the last points without one
+    the last given (nothing lies beyond them to interpolate from; the grade there is taken
+    as level), and the report says over how many points and km.  A point without an
+    elevation between two that have one is still refused, naming it: it is more likely a
+    broken file than a track recorded so.
+    """
+    known = np.flatnonzero(~missing)
+    if known.size < 2:
+        raise InputError(
+            f"{label}: only {known.size} of {missing.size} {kind}s have an <ele> elevation; at least 2 are needed."
+        )
+    inner = np.flatnonzero(missing[known[0]:known[-1] + 1])
+    if inner.size:
+        raise InputError(f"{label} {where[known[0] + inner[0]]}: has no <ele> elevation.")
+    along = cumulative_geodesic_distance(latitude, longitude)
+    filled = elevation.copy()
+    filled[: known[0]] = elevation[known[0]]
+    filled[known[-1] + 1 :] = elevation[known[-1]]
+    for count, stretch_m, which, value in (
+        (known[0], along[known[0]], "first", elevation[known[0]]),
+        (missing.size - 1 - known[-1], along[-1] - along[known[-1]], "last", elevation[known[-1]]),
+    ):
+        if count:
+            report.append(
+                f"Repaired the {which} {count} {kind}(s), which have no <ele> elevation, over "
+                f"{stretch_m / 1000.0:.3f} km: held at the {which} elevation given, {value:g} m."
+            )
+    return filled
 
 
 # --------------------------------------------------------------------------------------

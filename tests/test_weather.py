@@ -359,3 +359,34 @@ def test_a_weather_file_and_a_constant_wind_are_not_both_given(tmp_path):
     data["environment"] = {"weather_file": str(write_short(tmp_path / "sunny.csv"))}
     with pytest.raises(InputError, match="has neither wind_speed_10m"):
         scenario_from_dict(data)
+
+
+# --------------------------------------------------------------------------------------
+# Routes as teams receive them
+# --------------------------------------------------------------------------------------
+def test_a_gpx_whose_first_points_lack_elevation_is_repaired_and_reported(tmp_path, capsys):
+    """Five first track points without <ele> take the first elevation given and
+    `planner check` says so; the route's start is then level at that height."""
+    import gpxpy.gpx
+
+    gpx = gpxpy.gpx.GPX()
+    track = gpxpy.gpx.GPXTrack()
+    segment = gpxpy.gpx.GPXTrackSegment()
+    for i in range(40):
+        segment.points.append(gpxpy.gpx.GPXTrackPoint(-23.7, 133.8 + 0.001 * i, elevation=None if i < 5 else 500.0 + i))
+    track.segments.append(segment)
+    gpx.tracks.append(track)
+    (tmp_path / "track.gpx").write_text(gpx.to_xml())
+    scenario = tmp_path / "race.toml"
+    scenario.write_text(
+        '[route]\nfile = "track.gpx"\n'
+        "[car]\n" + "".join(f"{key} = {value}\n" for key, value in CHALLENGER_CAR.items())
+        + '[battery]\ncapacity_wh = 1000\n[solar]\nmodel = "constant"\npower_w = 800\n'
+    )
+    assert main(["check", str(scenario)]) == 0
+    printed = capsys.readouterr().out
+    assert "Repaired the first 5 track point(s), which have no <ele> elevation, over 0.510 km: held at the first elevation given, 505 m." in printed
+    from planner.route import load_route
+
+    route = load_route(tmp_path / "track.gpx", smoothing_m=0.0)
+    assert np.allclose(route.elevation_m[:6], 505.0)
