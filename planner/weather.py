@@ -101,7 +101,7 @@ class WeatherTable:
     ----------
     source : the file's name, for messages
     latitude_deg, longitude_deg : one per location [deg]
-    rows : the first data row (line number in the file) of each location
+    rows : where each location's first row is, for messages ("line 5", "location 2 hour 0")
     period_start : the periods' starts, aware datetimes, one per period
     period_s : the periods' lengths [s]
     members : member names, in order of first appearance ([""] without a member column)
@@ -113,7 +113,7 @@ class WeatherTable:
     source: str
     latitude_deg: np.ndarray
     longitude_deg: np.ndarray
-    rows: list[int]
+    rows: list[str]
     period_start: list[_dt.datetime]
     period_s: np.ndarray
     members: list[str]
@@ -163,7 +163,7 @@ class WeatherTable:
             offset[k], distance[k] = gap[nearest], route.distance_m[nearest]
             if gap[nearest] > MAX_LOCATION_OFFSET_M:
                 raise InputError(
-                    f"{self.source} line {self.rows[k]}: the location ({lat:g}, {lon:g}) is "
+                    f"{self.source} {self.rows[k]}: the location ({lat:g}, {lon:g}) is "
                     f"{gap[nearest] / 1000.0:.1f} km from the route, farther than "
                     f"{MAX_LOCATION_OFFSET_M / 1000.0:g} km."
                 )
@@ -171,9 +171,9 @@ class WeatherTable:
         for a, b in zip(order[:-1], order[1:]):
             if distance[b] - distance[a] < MIN_LOCATION_SPACING_M:
                 raise InputError(
-                    f"{self.source} line {self.rows[b]}: the location ({self.latitude_deg[b]:g}, "
+                    f"{self.source} {self.rows[b]}: the location ({self.latitude_deg[b]:g}, "
                     f"{self.longitude_deg[b]:g}) falls on the same place of the route "
-                    f"({distance[b] / 1000.0:.3f} km) as the one of line {self.rows[a]}."
+                    f"({distance[b] / 1000.0:.3f} km) as the one of {self.rows[a]}."
                 )
         self.latitude_deg, self.longitude_deg = self.latitude_deg[order], self.longitude_deg[order]
         self.rows = [self.rows[k] for k in order]
@@ -351,7 +351,7 @@ def read_weather_csv(path) -> WeatherTable:
         if "cloud_opacity" in numbers and numbers["cloud_opacity"] > 100.0:
             raise InputError(f"{label} line {number}: cloud_opacity {numbers['cloud_opacity']:g} is above 100 %.")
         member = cell["member"] if has_member else ""
-        records.append((number, member, (round(numbers["latitude"], 6), round(numbers["longitude"], 6)), end, period, numbers))
+        records.append((f"line {number}", member, (round(numbers["latitude"], 6), round(numbers["longitude"], 6)), end, period, numbers))
     if not records:
         raise InputError(f"{label}: the weather file has no data rows.")
     return _gridded(records, present, label)
@@ -373,12 +373,12 @@ def _gridded(records, present, label) -> WeatherTable:
         for before, after in zip(rows[:-1], rows[1:]):
             start = after[3] - _dt.timedelta(seconds=after[4])
             if after[3] == before[3]:
-                raise InputError(f"{label} line {after[0]}: this location's period ending {after[3].isoformat()} repeats line {before[0]}.")
+                raise InputError(f"{label} {after[0]}: this location's period ending {after[3].isoformat()} repeats {before[0]}.")
             if abs((start - before[3]).total_seconds()) > 1e-3:
                 what = "a gap" if start > before[3] else "an overlap"
                 raise InputError(
-                    f"{label} line {after[0]}: {what} in this location's periods: the period before ends "
-                    f"{before[3].isoformat()} (line {before[0]}), this one starts {start.isoformat()}."
+                    f"{label} {after[0]}: {what} in this location's periods: the period before ends "
+                    f"{before[3].isoformat()} ({before[0]}), this one starts {start.isoformat()}."
                 )
     reference = groups[(members[0], places[0])]
     ends = [record[3] for record in reference]
@@ -394,8 +394,8 @@ def _gridded(records, present, label) -> WeatherTable:
             if [record[3] for record in rows] != ends:
                 extra = sorted(set(record[3] for record in rows) ^ set(ends))[0]
                 raise InputError(
-                    f"{label} line {rows[0][0]}: the {what} does not have the same periods as the first location "
-                    f"(line {reference[0][0]}); they differ at the period ending {extra.isoformat()}."
+                    f"{label} {rows[0][0]}: the {what} does not have the same periods as the first location "
+                    f"({reference[0][0]}); they differ at the period ending {extra.isoformat()}."
                 )
             for column in present:
                 columns[column][m_index, p_index] = [record[5][column] for record in rows]
@@ -412,9 +412,110 @@ def _gridded(records, present, label) -> WeatherTable:
     )
 
 
+#: Open-Meteo's hourly variables and the CSV columns they stand for.
+OPEN_METEO_COLUMNS = {
+    "shortwave_radiation": "ghi",
+    "direct_normal_irradiance": "dni",
+    "diffuse_radiation": "dhi",
+    "cloud_cover": "cloud_opacity",
+    "temperature_2m": "air_temp",
+    "wind_speed_10m": "wind_speed_10m",
+    "wind_direction_10m": "wind_direction_10m",
+    "surface_pressure": "surface_pressure",
+}
+#: Open-Meteo's wind speed units, to m s^-1.
+_WIND_UNITS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704, "kn": 0.514444, "kt": 0.514444}
+
+
+def read_open_meteo(path) -> WeatherTable:
+    """Read Open-Meteo's hourly JSON (one location object, or a list of them).
+
+    Each ``hourly.time`` is taken as the end of a period as long as the step between
+    times (Open-Meteo's radiation is the mean of the preceding hour; its temperature,
+    wind and cloud cover, instantaneous, are taken as that period's value).  Times are
+    local to ``utc_offset_seconds`` (or Unix seconds with ``timeformat=unixtime``).
+    ``hourly_units`` converts wind speed (km/h by default) and temperature (degF).
+    The rules of :func:`read_weather_csv` then apply, with "location k, hour i" for rows.
+
+    Raises
+    ------
+    InputError : one sentence naming the file and the location or key
+    """
+    import json
+
+    path = Path(path)
+    label = path.name
+    try:
+        data = json.loads(path.read_text(encoding="utf-8-sig"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: weather file not found.") from None
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise InputError(f"{label}: is not readable JSON ({error.__class__.__name__}).") from None
+    locations = data if isinstance(data, list) else [data]
+    records, present = [], None
+    for index, location in enumerate(locations, start=1):
+        where = f"{label} location {index}"
+        if not isinstance(location, dict) or not isinstance(location.get("hourly"), dict):
+            raise InputError(f"{where}: has no 'hourly' object.")
+        hourly, units = location["hourly"], location.get("hourly_units", {}) or {}
+        try:
+            latitude, longitude = float(location["latitude"]), float(location["longitude"])
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"{where}: needs numbers 'latitude' and 'longitude'.") from None
+        times = hourly.get("time")
+        if not isinstance(times, list) or len(times) < 1:
+            raise InputError(f"{where}: hourly.time is missing or empty.")
+        columns = {column: name for name, column in OPEN_METEO_COLUMNS.items() if name in hourly}
+        if "ghi" not in columns and "cloud_opacity" not in columns:
+            raise InputError(f"{where}: hourly needs shortwave_radiation or cloud_cover.")
+        if present is None:
+            present = [column for column in VALUE_COLUMNS if column in columns]
+        elif sorted(present) != sorted(c for c in VALUE_COLUMNS if c in columns):
+            raise InputError(f"{where}: has other hourly variables than location 1.")
+        offset = _dt.timezone(_dt.timedelta(seconds=float(location.get("utc_offset_seconds", 0) or 0)))
+        ends = []
+        for hour, stamp in enumerate(times):
+            try:
+                if isinstance(stamp, (int, float)):
+                    ends.append(_dt.datetime.fromtimestamp(float(stamp), tz=_dt.timezone.utc))
+                else:
+                    moment = _dt.datetime.fromisoformat(str(stamp))
+                    ends.append(moment if moment.tzinfo else moment.replace(tzinfo=offset))
+            except ValueError:
+                raise InputError(f"{where}: hourly.time[{hour}] '{stamp}' is not an ISO 8601 time.") from None
+        if len(ends) > 1:
+            step = (ends[1] - ends[0]).total_seconds()
+        else:
+            step = 3600.0
+        for column, name in columns.items():
+            values = hourly[name]
+            if not isinstance(values, list) or len(values) != len(times):
+                raise InputError(f"{where}: hourly.{name} does not have one value per hourly.time.")
+        for hour, end in enumerate(ends):
+            numbers = {"latitude": latitude, "longitude": longitude}
+            for column, name in columns.items():
+                value = hourly[name][hour]
+                if value is None or not isinstance(value, (int, float)) or not math.isfinite(value):
+                    raise InputError(f"{where}: hourly.{name}[{hour}] ({end.isoformat()}) is {value!r}, not a number.")
+                value = float(value)
+                if column == "wind_speed_10m":
+                    unit = units.get(name, "km/h")
+                    if unit not in _WIND_UNITS:
+                        raise InputError(f"{where}: hourly_units.{name} '{unit}' is not one of {', '.join(_WIND_UNITS)}.")
+                    value *= _WIND_UNITS[unit]
+                if column == "air_temp" and "F" in str(units.get(name, "")):
+                    value = (value - 32.0) * 5.0 / 9.0
+                if column in NON_NEGATIVE_COLUMNS and value < 0.0:
+                    raise InputError(f"{where}: hourly.{name}[{hour}] {value:g} is negative.")
+                numbers[column] = value
+            records.append((f"location {index} hour {hour}", "", (round(latitude, 6), round(longitude, 6)), end, step, numbers))
+    table = _gridded(records, present, label)
+    return table
+
+
 def read_weather(path) -> WeatherTable:
-    """A weather file: the Solcast-style CSV (the only format read so far)."""
+    """A weather file: Open-Meteo's hourly JSON (``.json``) or the Solcast-style CSV."""
     path = Path(path)
     if path.suffix.lower() == ".json":
-        raise InputError(f"{path.name}: Open-Meteo JSON is not read yet; give the Solcast-style CSV.")
+        return read_open_meteo(path)
     return read_weather_csv(path)

@@ -390,3 +390,36 @@ def test_a_gpx_whose_first_points_lack_elevation_is_repaired_and_reported(tmp_pa
 
     route = load_route(tmp_path / "track.gpx", smoothing_m=0.0)
     assert np.allclose(route.elevation_m[:6], 505.0)
+
+
+def test_open_meteo_json_reads_as_the_same_csv(tmp_path):
+    """Open-Meteo's hourly JSON (two locations, times local to +09:30, wind in km/h, each
+    radiation value the mean of the preceding hour) gives the same table as the CSV of
+    the same numbers written with period_end and PT1H."""
+    import json
+
+    ends = pd.date_range("2023-10-22T07:00", "2023-10-22T12:00", freq="1h")
+    objects, rows = [], []
+    for k, distance in enumerate((0.0, SHORT_ROUTE.length_m)):
+        latitude, longitude = (float(v) for v in SHORT_ROUTE.position_at(distance))
+        ghi = [100.0 * (h + 1) + k for h in range(ends.size)]
+        objects.append({
+            "latitude": latitude, "longitude": longitude, "utc_offset_seconds": 34200, "timezone": "Australia/Darwin",
+            "hourly_units": {"wind_speed_10m": "km/h", "temperature_2m": "°C"},
+            "hourly": {"time": [end.strftime("%Y-%m-%dT%H:%M") for end in ends], "shortwave_radiation": ghi,
+                       "temperature_2m": [30.0] * ends.size, "wind_speed_10m": [36.0] * ends.size,
+                       "wind_direction_10m": [90.0] * ends.size},
+        })
+        rows += [{"period_end": end.strftime("%Y-%m-%dT%H:%M:00+09:30"), "period": "PT1H", "latitude": latitude,
+                  "longitude": longitude, "ghi": value, "air_temp": 30.0, "wind_speed_10m": 10.0,
+                  "wind_direction_10m": 90.0} for end, value in zip(ends, ghi)]
+    (tmp_path / "forecast.json").write_text(json.dumps(objects))
+    pd.DataFrame(rows).to_csv(tmp_path / "forecast.csv", index=False)
+    from_json, from_csv = read_weather(tmp_path / "forecast.json"), read_weather(tmp_path / "forecast.csv")
+    assert from_json.span == from_csv.span and np.allclose(from_json.period_s, 3600.0)
+    for column in ("ghi", "air_temp", "wind_speed_10m", "wind_direction_10m"):
+        assert np.allclose(from_json.columns[column], from_csv.columns[column]), column
+    objects[1]["hourly"]["shortwave_radiation"][2] = None
+    (tmp_path / "forecast.json").write_text(json.dumps(objects))
+    with pytest.raises(InputError, match=r"forecast.json location 2: hourly.shortwave_radiation\[2\]"):
+        read_weather(tmp_path / "forecast.json")
