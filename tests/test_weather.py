@@ -423,3 +423,16 @@ def test_open_meteo_json_reads_as_the_same_csv(tmp_path):
     (tmp_path / "forecast.json").write_text(json.dumps(objects))
     with pytest.raises(InputError, match=r"forecast.json location 2: hourly.shortwave_radiation\[2\]"):
         read_weather(tmp_path / "forecast.json")
+
+
+def test_the_sample_weather_scenario_is_understood(capsys):
+    """routes/wsc_weather.toml with its sample file (routes/make_weather_samples.py):
+    `planner check` reads the file, places its 11 towns on the route and accepts the start."""
+    from planner.route import load_builtin_route
+
+    root = Path(__file__).resolve().parents[1] / "routes"
+    assert main(["check", str(root / "wsc_weather.toml")]) == 0
+    assert "solar: weather file" in capsys.readouterr().out
+    weather = read_weather(root / "weather" / "wsc_weather.csv")
+    weather.on_route(load_builtin_route("wsc_stuart_highway"))
+    assert weather.latitude_deg.size == 11 and float(np.max(weather.offset_m)) < 5_000.0
