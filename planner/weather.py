@@ -291,15 +291,11 @@ def read_weather_csv(path) -> WeatherTable:
     ------
     InputError : one sentence naming the file and the row or column
     """
+    from .solar import _read_lines
+
     path = Path(path)
     label = path.name
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError(f"{path}: weather file not found.") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"{path}: cannot be read ({error.__class__.__name__}).") from None
-    lines = [(number, line) for number, line in enumerate(text.splitlines(), start=1)
+    lines = [(number, line) for number, line in enumerate(_read_lines(path), start=1)
              if line.strip() and not line.lstrip().startswith("#")]
     if not lines:
         raise InputError(f"{label}: the weather file has no header row.")
@@ -443,13 +439,13 @@ def read_open_meteo(path) -> WeatherTable:
     """
     import json
 
+    from .solar import _read_lines
+
     path = Path(path)
     label = path.name
     try:
-        data = json.loads(path.read_text(encoding="utf-8-sig"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: weather file not found.") from None
-    except (OSError, UnicodeDecodeError, ValueError) as error:
+        data = json.loads("\n".join(_read_lines(path)))
+    except ValueError as error:
         raise InputError(f"{label}: is not readable JSON ({error.__class__.__name__}).") from None
     locations = data if isinstance(data, list) else [data]
     records, present = [], None
