@@ -62,8 +62,13 @@ def _command_sweep(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: give at least 1 process.")
     check_output_folder(args.out)
-    result = run_sweep(args.scenario, args.grid, args.out, members=args.members, scheduler=args.scheduler,
-                       workers=args.workers, overrides=args.overrides, plot=not args.no_plot)
+    try:
+        result = run_sweep(args.scenario, args.grid, args.out, members=args.members, scheduler=args.scheduler,
+                           workers=args.workers, overrides=args.overrides, plot=not args.no_plot)
+    except KeyboardInterrupt:
+        print(f"planner: sweep stopped; {args.out / 'sweep.csv'} keeps the cases that finished; "
+              "run the same command again to resume.", file=sys.stderr)
+        return 1
     print(f"{len(result['ran'])} cases run, {result['skipped']} already in {args.out / 'sweep.csv'}; wrote {args.out}")
     return 0
 

@@ -159,3 +159,37 @@ def test_members_give_a_plan_each_and_the_mean_plan_on_every_member(tmp_path):
     assert ensemble["sunny"]["finishes"] == "yes" and ensemble["cloudy"]["finishes"] == "no"
     average = 0.5 * (float(ensemble["sunny"]["final_soc"]) + float(ensemble["cloudy"]["final_soc"]))
     assert average == pytest.approx(float(rows["mean"]["final_soc"]), abs=1e-3)
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_the_finished_cases_and_the_sweep_resumes(tmp_path):
+    """Ctrl-C (SIGINT to the command's process group, as a terminal sends it) once two
+    cases are in sweep.csv: exit 1, one sentence, no traceback, the finished rows kept;
+    the same command again runs only the rest."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    scenario = write_scenario(tmp_path)
+    command = [sys.executable, "-m", "planner", "sweep", str(scenario), "--grid", "car.mass_kg=260:400:20",
+               "--workers", "2", "--no-plot", "--out", str(tmp_path / "out")]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    table = tmp_path / "out" / "sweep.csv"
+    deadline = time.monotonic() + 300.0
+    while not (table.exists() and len(table.read_text().splitlines()) >= 3):
+        assert process.poll() is None and time.monotonic() < deadline, "the sweep ended before it could be stopped"
+        time.sleep(0.2)
+    os.killpg(process.pid, signal.SIGINT)
+    _, errors = process.communicate(timeout=120)
+    finished = read_sweep(table)
+    assert process.returncode == 1 and "Traceback" not in errors
+    assert "sweep stopped" in errors.splitlines()[-1].split("\r")[-1]
+    assert 2 <= len(finished) < 8
+    rerun = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert rerun.returncode == 0 and f"{8 - len(finished)} cases run, {len(finished)} already in" in rerun.stdout
+    rows = read_sweep(table)
+    assert len(rows) == 8 and rows[: len(finished)] == finished
+    assert_plans(rows)
