@@ -33,6 +33,7 @@ from .problem import VehicleModel
 from .route import load_builtin_route, load_route
 from .scenario import Scenario, load_scenario, scenario_from_dict
 from .solar import make_solar_model
+from .timezones import solve_on_local_clock
 from .wind import make_wind_model
 
 #: Speed whose arrival time the clear sky's tables cover first [m s^-1] (36 km/h) ...
@@ -56,7 +57,7 @@ def models_for(scenario: Scenario, route, horizon_s: float):
     solar = make_solar_model(
         scenario.solar, route, scenario.race.start, horizon_s, stationary_tilt_deg=scenario.race.stationary_tilt_deg
     )
-    return solar, make_wind_model(scenario.environment)
+    return solar, make_wind_model(scenario.environment, route, scenario.race.start, scenario.solar.member)
 
 
 def _horizons_s(scenario: Scenario, route, own_sun: bool, start_s: float = 0.0) -> list[float]:
@@ -68,7 +69,7 @@ def _horizons_s(scenario: Scenario, route, own_sun: bool, start_s: float = 0.0) 
     if clock.window_s is None and not scenario.race.control_stops:
         horizons = [start_s + route.length_m / speed + 3600.0 for speed in (HORIZON_SPEED_MPS, SLOWEST_SPEED_MPS)]
         # only the clear-sky tables depend on the horizon
-        return horizons if own_sun and scenario.solar.model == "clear-sky" else horizons[-1:]
+        return horizons if own_sun and scenario.solar.model in ("clear-sky", "weather") else horizons[-1:]
     if clock.window_s is None:
         return [start_s + route.length_m / HORIZON_SPEED_MPS + 86400.0]
     hours = (clock.window_s[1] - clock.window_s[0]) / 3600.0
@@ -161,7 +162,9 @@ def annotate_plan(plan: Plan, scenario: Scenario, route, solved=None) -> None:
 
 def _solve_race(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None, reporter=None) -> Plan:
     """:func:`solve` on a loaded route."""
-    to_finish = lambda cut, cut_route: _solve_route(cut, cut_route, options, solar_model, wind_model, reporter=reporter)
+    # every race to a finish on each place's clock where race.clock = "local"
+    on_route = lambda race, along: _solve_route(race, along, options, solar_model, wind_model, reporter=reporter)
+    to_finish = lambda cut, cut_route: solve_on_local_clock(on_route, cut, cut_route)
 
     def farthest(race, along):
         if along.speed_limit_changes().size:
@@ -208,7 +211,8 @@ def _solve_race(scenario: Scenario, route, options: SolveOptions, solar_model=No
 def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=None, wind_model=None, start=None, reporter=None) -> Plan:
     """:func:`solve` on one route as given (a circuit laid out already); ``start`` as in
     :func:`race_context` (the rest of a race)."""
-    if (scenario.environment.wind_speed_mps or scenario.environment.wind_file) and not route.has_coordinates:
+    environment = scenario.environment
+    if (environment.wind_speed_mps or environment.wind_file or environment.weather_file) and not route.has_coordinates:
         raise InputError(
             f"{scenario.source or 'scenario'}: wind needs the car's heading, but route "
             f"{route.name or route.source} has no latitude_deg/longitude_deg."
@@ -231,7 +235,9 @@ def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=N
                 raise
             continue
         if last or plan.time_s[-1] <= horizon_s - 3600.0:
-            return plan
+            break
+    for weather in (ctx.model.solar_model, ctx.model.wind_model):
+        getattr(weather, "check_plan_times", lambda time_s: None)(plan.time_s)
     return plan
 
 

@@ -178,12 +178,13 @@ class Solar:
     tests.
     """
 
-    model: str                        # "constant" | "clear-sky" | "table"
+    model: str                        # "constant" | "clear-sky" | "table" | "weather"
     power_w: float = 800.0            # constant: power into the battery bus [W]
     array_area_m2: float = 4.0        # clear-sky / irradiance table [m^2]
     array_efficiency: float = 0.24    # array and MPPT, irradiance -> bus [-]
     array_tilt_deg: float = 0.0       # tilt of the array from horizontal while driving [deg]
-    file: Path | None = None          # table: forecast CSV
+    file: Path | None = None          # table: forecast CSV; weather: weather file
+    member: str | None = None         # weather: the ensemble member (None: the members' mean)
     # array temperature (optional): relative change of array_efficiency per K above 25 degC
     temperature_coefficient_per_k: float | None = None
     cell_temperature_model: str = "faiman"
@@ -217,6 +218,7 @@ class Environment:
     wind_speed_mps: float = 0.0
     wind_from_deg: float = 0.0
     wind_file: Path | None = None     # table of wind against time and distance
+    weather_file: Path | None = None  # wind and air temperature from a weather file
 
     @property
     def density(self) -> float:
@@ -259,6 +261,9 @@ class Race:
     end: _dt.datetime | None = None           # the deadline of a distance race
     whole_laps: bool = False                  # circuits: count only whole laps
     loops: list[OptionalLoop] = field(default_factory=list)  # optional loops of a stage
+    clock: str = "event"                      # "event": race.start's offset; "local": each place's
+    # local clock only: UTC offsets of the start's place and of the place of each day's close [s]
+    place_offsets_s: tuple[float, ...] = ()
 
 
 @dataclass
@@ -352,7 +357,7 @@ class _Key:
     unit: str = ""                 # for describe_scenario
 
 
-_SOLAR_MODELS = ("constant", "clear-sky", "table")
+_SOLAR_MODELS = ("constant", "clear-sky", "table", "weather")
 _TRANSCRIPTIONS = ("trapezoidal", "hermite-simpson")
 
 #: Every section and key a scenario may hold.
@@ -409,6 +414,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "array_efficiency": _Key("number", _EFFICIENCY),
         "array_tilt_deg": _Key("number", _TILT, unit="deg"),
         "file": _Key("path"),
+        "member": _Key("string"),
         "temperature_coefficient_per_k": _Key("number", _Interval(-0.05, 0.05, True, True), unit="1/K"),
         "cell_temperature_model": _Key("choice", choices=("faiman",)),
         "u0_w_per_m2k": _Key("number", _Interval(0.0, 1000.0, False, True), unit="W/m^2/K"),
@@ -421,6 +427,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "wind_speed_mps": _Key("number", _Interval(0.0, 100.0, True, True), unit="m/s"),
         "wind_from_deg": _Key("number", _DIRECTION, unit="deg"),
         "wind_file": _Key("path"),
+        "weather_file": _Key("path"),
     },
     "race": {
         "start": _Key("start"),
@@ -436,6 +443,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "end": _Key("start"),
         "whole_laps": _Key("bool"),
         "loops": _Key("loops"),
+        "clock": _Key("choice", choices=("event", "local")),
     },
     "solver": {
         "transcription": _Key("choice", choices=_TRANSCRIPTIONS),
@@ -467,7 +475,7 @@ _REQUIRED: dict[str, str] = {
     "car.drive_efficiency": "battery to wheel while driving, in (0, 1]",
     "car.max_drive_power_w": "the motor's largest power at the wheel, in W",
     "battery.capacity_wh": "the usable capacity, in Wh",
-    "solar.model": '"constant", "clear-sky" or "table"',
+    "solar.model": '"constant", "clear-sky", "table" or "weather"',
 }
 
 #: The [solar] keys each sun model needs, and those it takes optionally.
@@ -475,6 +483,7 @@ _SOLAR_NEEDS: dict[str, tuple[str, ...]] = {
     "constant": ("power_w",),
     "clear-sky": ("array_area_m2", "array_efficiency"),
     "table": ("file", "array_area_m2", "array_efficiency"),
+    "weather": ("file", "array_area_m2", "array_efficiency"),
 }
 #: The array-temperature keys: they need the irradiance, which a constant power lacks.
 _TEMPERATURE_KEYS = ("temperature_coefficient_per_k", "cell_temperature_model", "u0_w_per_m2k", "u1_w_s_per_m3k")
@@ -482,6 +491,7 @@ _SOLAR_TAKES: dict[str, tuple[str, ...]] = {
     "constant": (),
     "clear-sky": ("array_tilt_deg",) + _TEMPERATURE_KEYS,
     "table": _TEMPERATURE_KEYS,
+    "weather": ("array_tilt_deg", "member") + _TEMPERATURE_KEYS,
 }
 _SOLAR_KEY_MEANING: dict[str, str] = {
     "power_w": "the array's power into the battery bus, in W",
@@ -1146,6 +1156,8 @@ def _check_losses(reader: _Reader, raw: dict[str, dict], battery: Battery, solar
 
 
 def _build_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, Any], cells: bool = False) -> Environment:
+    if "weather_file" in values:
+        return _weather_environment(reader, raw, values)
     gas = [key for key in ("air_pressure_pa", "air_temperature_k") if key in values]
     if cells and gas == ["air_temperature_k"]:
         # the air's temperature for the array's cells alone; the density stays as given
@@ -1170,6 +1182,49 @@ def _build_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, A
     return environment
 
 
+#: Sea-level standard pressure, for a weather file's air without a pressure [Pa].
+STANDARD_PRESSURE_PA = 101_325.0
+
+
+def _weather_environment(reader: _Reader, raw: dict[str, Any], values: dict[str, Any]) -> Environment:
+    """The environment of ``weather_file``: its wind (read by the wind model) and air.
+
+    The car model takes one air density: that of the file's mean ``air_temp`` over all its
+    rows, at ``air_pressure_pa`` (or the file's mean ``surface_pressure``, or 101,325 Pa),
+    ideal gas; the same mean temperature is the cells' air.
+    """
+    from .weather import read_weather
+
+    for key in ("wind_speed_mps", "wind_from_deg", "wind_file"):
+        if key in values:
+            reader.fail(
+                f"{reader.name(f'environment.{key}', raw[key])} and environment.weather_file are both given; "
+                "the weather file gives the wind"
+            )
+    weather = read_weather(values["weather_file"])
+    has_wind = weather.has("wind_speed_10m") and weather.has("wind_direction_10m")
+    if not has_wind and not weather.has("air_temp"):
+        reader.fail(
+            f"environment.weather_file {weather.source} has neither wind_speed_10m with wind_direction_10m "
+            "nor air_temp; give a file with the wind or the air temperature"
+        )
+    environment = Environment(**values)
+    if weather.has("air_temp"):
+        for key in ("air_temperature_k", "air_density_kg_m3"):
+            if key in values:
+                reader.fail(
+                    f"{reader.name(f'environment.{key}', raw[key])} and environment.weather_file (with air_temp) "
+                    "are both given; the file gives the air's temperature"
+                )
+        pressure = values.get("air_pressure_pa")
+        if pressure is None:
+            pressure = 100.0 * float(weather.columns["surface_pressure"].mean()) if weather.has("surface_pressure") else STANDARD_PRESSURE_PA
+        environment.air_temperature_k = float(weather.columns["air_temp"].mean()) + 273.15
+        environment.air_pressure_pa = float(pressure)
+        environment.air_density_kg_m3 = float(air_density(environment.air_pressure_pa, environment.air_temperature_k))
+    return environment
+
+
 def _build_race(reader: _Reader, raw: dict[str, Any], values: dict[str, Any]) -> Race:
     race = Race(**values)
     if race.loops and race.objective != "distance":
@@ -1187,6 +1242,8 @@ def _build_race(reader: _Reader, raw: dict[str, Any], values: dict[str, Any]) ->
             f"{reader.name('race.max_speed_kph', raw.get('max_speed_kph', race.max_speed_kph))} "
             f"is below race.min_speed_kph = {least}; it must lie in [{least}, inf)"
         )
+    if race.clock == "local" and race.driving_window is None:
+        reader.fail('race.clock = "local" sets the driving window on each place\'s clock: it needs race.driving_window')
     if race.driving_window is not None:
         opening, closing = (int(h) * 60 + int(m) for h, m in (c.split(":") for c in race.driving_window))
         for index, stop in enumerate(race.control_stops):
@@ -1340,10 +1397,10 @@ def _check_applicable(reader: _Reader, raw: dict[str, dict], solar_model: str, s
                 f"{reader.name(f'race.{key}', race[key])} applies only to races with stops "
                 "(race.driving_window or race.control_stops), and this one has none; remove it"
             )
-    if "stationary_tilt_deg" in race and solar_model != "clear-sky":
+    if "stationary_tilt_deg" in race and solar_model not in ("clear-sky", "weather"):
         reader.fail(
             f"{reader.name('race.stationary_tilt_deg', race['stationary_tilt_deg'])} applies only "
-            f'to solar.model = "clear-sky" (the parked array turned to the sun), not "{solar_model}"; remove it'
+            f'to solar.model = "clear-sky" or "weather" (the parked array turned to the sun), not "{solar_model}"; remove it'
         )
     environment = raw["environment"]
     if "wind_file" in environment:
@@ -1387,8 +1444,8 @@ def _build(data: Any, reader: _Reader, overrides: list[str] | dict | None) -> Sc
         given=frozenset(given),
     )
     _check_lift(reader, scenario, raw["car"])
-    if scenario.solar.model == "clear-sky":
-        _require_clock(reader, scenario.race, raw["race"].get("start"), 'solar.model = "clear-sky"')
+    if scenario.solar.model in ("clear-sky", "weather"):
+        _require_clock(reader, scenario.race, raw["race"].get("start"), f'solar.model = "{scenario.solar.model}"')
     if scenario.race.driving_window is not None:
         _require_clock(reader, scenario.race, raw["race"].get("start"), "race.driving_window")
     race = scenario.race
@@ -1603,6 +1660,9 @@ def _describe_solar(solar: Solar, mark: _Marks) -> list[str]:
             return [f"solar: table {solar.file} of the array's power"]
         return [f"solar: table {solar.file}, {array}"]
     tilt = f"tilt {_quantity(solar.array_tilt_deg, 'deg')}{mark('solar.array_tilt_deg')}"
+    if solar.model == "weather":
+        member = f"member {solar.member}" if solar.member is not None else "the mean of its members (if any)"
+        return [f"solar: weather file {solar.file} ({member}), {array}, {tilt}"]
     return [f"solar: clear-sky, {array}, {tilt}"]
 
 
@@ -1685,7 +1745,9 @@ def _describe_environment(environment: Environment, mark: _Marks) -> list[str]:
                     f"{_quantity(environment.air_temperature_k, 'K')})")
     else:
         density += mark("environment.air_density_kg_m3")
-    if environment.wind_file is not None:
+    if environment.weather_file is not None:
+        wind = f"wind from weather file {environment.weather_file} (at the car's height, 1/7 power law)"
+    elif environment.wind_file is not None:
         wind = f"wind from file {environment.wind_file}"
     else:
         speed = _quantity(environment.wind_speed_mps, "m/s") + mark("environment.wind_speed_mps")
@@ -1705,7 +1767,8 @@ def _describe_race(race: Race, mark: _Marks) -> list[str]:
     ]
     if race.driving_window is not None:
         opening, closing = race.driving_window
-        lines.append(f"race.driving_window: driving from {opening} to {closing} each day")
+        clock = " on each place's local clock" if race.clock == "local" else ""
+        lines.append(f"race.driving_window: driving from {opening} to {closing} each day{clock}")
     else:
         lines.append("race.driving_window: none (drive without stopping for the night)")
     for stop in race.control_stops:
