@@ -11,7 +11,6 @@ and the re-simulation then use as if the scenario had given them.
 from __future__ import annotations
 
 import csv
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +18,7 @@ import numpy as np
 
 from .errors import InputError
 from .losses import fit_motor_losses
+from .tables import number_cell, read_lines
 
 MAP_COLUMNS = ("speed_mps", "force_n", "efficiency")
 #: Fewest points of a map: the fitted loss model has five coefficients.
@@ -51,14 +51,8 @@ class MotorMapFit:
 
 
 def _content_rows(path: Path) -> list[tuple[int, list[str]]]:
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found.") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"{path}: cannot be read ({error.__class__.__name__}).") from None
     rows = []
-    for number, line in enumerate(text.splitlines(), start=1):
+    for number, line in enumerate(read_lines(path), start=1):
         if line.strip() and not line.lstrip().startswith("#"):
             rows.append((number, [cell.strip() for cell in next(csv.reader([line]))]))
     return rows
@@ -94,16 +88,7 @@ def read_motor_map(path) -> MotorMapFit:
     for number, cells in rows[1:]:
         if len(cells) != len(header):
             raise InputError(f"{path} line {number}: expected {len(header)} fields, found {len(cells)}.")
-        values = []
-        for name, column in zip(MAP_COLUMNS, columns):
-            try:
-                value = float(cells[column])
-            except ValueError:
-                raise InputError(f"{path} line {number}: {name} '{cells[column]}' is not a number.") from None
-            if not math.isfinite(value):
-                raise InputError(f"{path} line {number}: {name} '{cells[column]}' is not a finite number.")
-            values.append(value)
-        speed, force, efficiency = values
+        speed, force, efficiency = (number_cell(cells[column], str(path), number, name) for name, column in zip(MAP_COLUMNS, columns))
         if speed <= 0.0:
             raise InputError(f"{path} line {number}: speed_mps must be above 0 (a map says nothing at rest).")
         if force == 0.0:
@@ -111,7 +96,7 @@ def read_motor_map(path) -> MotorMapFit:
         if not 0.0 < efficiency <= 1.0:
             hint = " (a fraction, not a percentage)" if 1.0 < efficiency <= 100.0 else ""
             raise InputError(f"{path} line {number}: efficiency {efficiency:g} must be in (0, 1]{hint}.")
-        points.append(values)
+        points.append((speed, force, efficiency))
     if len(points) < MIN_MAP_POINTS:
         raise InputError(f"{path}: the map needs at least {MIN_MAP_POINTS} points, found {len(points)}.")
     speed, force, efficiency = np.array(points).T

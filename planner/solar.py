@@ -36,6 +36,7 @@ import numpy as np
 
 from . import mathops as m
 from .errors import InputError
+from .tables import number_cell, read_lines
 
 #: Clear-sky grid spacing along the route [m].  The sun's position moves by about 0.4 deg
 #: of latitude or 2 min of solar time per 40 km, so the spline error in distance is small
@@ -619,7 +620,7 @@ class WeatherSolar(ClearSkySolar):
         if "dni" in index:
             sky["dni"], sky["dhi"] = index["dni"] * clear["dni"], index["dhi"] * clear["dhi"]
         else:
-            day = np.asarray(_timestamps(self.race_start, time_s).dayofyear, dtype=float)
+            day = np.asarray(_timestamps(self.race_start, time_s).day_of_year, dtype=float)
             split = pvlib.irradiance.erbs(sky["ghi"], zenith, day)
             sky["dni"] = np.nan_to_num(np.asarray(split["dni"], dtype=float), nan=0.0)
             sky["dhi"] = np.nan_to_num(np.asarray(split["dhi"], dtype=float), nan=0.0)
@@ -854,7 +855,7 @@ def read_grid_table(path, groups: Sequence[Sequence[str]], non_negative: Sequenc
     """
     path = Path(path)
     label = path.name
-    lines = _read_lines(path)
+    lines = read_lines(path)
     header_number, header = _header(lines, label)
     time_column = _one_of(header, _TIME_COLUMNS, label, header_number, required=True)
     distance_column = _one_of(header, _DISTANCE_COLUMNS, label, header_number, required=False)
@@ -873,15 +874,6 @@ def read_grid_table(path, groups: Sequence[Sequence[str]], non_negative: Sequenc
     if distance_column is None or len({row[distance_column] for _, row in records}) == 1:
         return _time_table(records, time_column, value_columns, label)
     return _grid_table(records, time_column, distance_column, value_columns, label)
-
-
-def _read_lines(path: Path) -> list[str]:
-    try:
-        return path.read_text(encoding="utf-8-sig").splitlines()
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found.") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"{path}: cannot be read ({error.__class__.__name__}).") from None
 
 
 def _is_content(line: str) -> bool:
@@ -920,14 +912,7 @@ def _records(lines, header_number, header, wanted, label) -> list[tuple[int, dic
             raise InputError(f"{label} line {number}: expected {len(header)} fields, found {len(cells)}.")
         row = {}
         for column in wanted:
-            text = cells[header.index(column)]
-            try:
-                value = float(text)
-            except ValueError:
-                raise InputError(f"{label} line {number}: {column} '{text}' is not a number.") from None
-            if not math.isfinite(value):
-                raise InputError(f"{label} line {number}: {column} '{text}' is not a finite number.")
-            row[column] = value * scales.get(column, 1.0)
+            row[column] = number_cell(cells[header.index(column)], label, number, column) * scales.get(column, 1.0)
         records.append((number, row))
     return records
 

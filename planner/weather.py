@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .tables import number_cell, read_lines
 
 #: Farthest a location of the file may be from the route [m].
 MAX_LOCATION_OFFSET_M = 50_000.0
@@ -291,11 +292,9 @@ def read_weather_csv(path) -> WeatherTable:
     ------
     InputError : one sentence naming the file and the row or column
     """
-    from .solar import _read_lines
-
     path = Path(path)
     label = path.name
-    lines = [(number, line) for number, line in enumerate(_read_lines(path), start=1)
+    lines = [(number, line) for number, line in enumerate(read_lines(path), start=1)
              if line.strip() and not line.lstrip().startswith("#")]
     if not lines:
         raise InputError(f"{label}: the weather file has no header row.")
@@ -333,12 +332,7 @@ def read_weather_csv(path) -> WeatherTable:
             ) from None
         numbers = {}
         for column in ("latitude", "longitude", *present):
-            try:
-                value = float(cell[column])
-            except ValueError:
-                raise InputError(f"{label} line {number}: {column} '{cell[column]}' is not a number.") from None
-            if not math.isfinite(value):
-                raise InputError(f"{label} line {number}: {column} '{cell[column]}' is not a finite number.")
+            value = number_cell(cell[column], label, number, column)
             if column in NON_NEGATIVE_COLUMNS and value < 0.0:
                 raise InputError(f"{label} line {number}: {column} {value:g} is negative.")
             numbers[column] = value
@@ -439,12 +433,10 @@ def read_open_meteo(path) -> WeatherTable:
     """
     import json
 
-    from .solar import _read_lines
-
     path = Path(path)
     label = path.name
     try:
-        data = json.loads("\n".join(_read_lines(path)))
+        data = json.loads("\n".join(read_lines(path)))
     except ValueError as error:
         raise InputError(f"{label}: is not readable JSON ({error.__class__.__name__}).") from None
     locations = data if isinstance(data, list) else [data]
