@@ -1,4 +1,4 @@
-"""The command line: ``planner solve``, ``planner check``, ``planner routes`` (INTERFACE.md).
+"""The command line: ``planner solve``, ``planner check``, ``planner routes``, ``planner rates`` (INTERFACE.md).
 
 Exit codes: 0 a plan was written; 1 no plan (infeasible, the solver failed, or its files
 could not be written); 2 bad input.  Every error is one sentence on standard error,
@@ -38,6 +38,9 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("scenario", type=Path)
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     commands.add_parser("routes", help="list the built-in routes")
+    rates = commands.add_parser("rates", help="plan a race and print its exchange rates (seconds per unit and per 1 %%)")
+    rates.add_argument("scenario", type=Path)
+    rates.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     return parser
 
 
@@ -102,6 +105,27 @@ def _command_solve(args) -> int:
     return 0
 
 
+def _command_rates(args) -> int:
+    """Solve the race and print its exchange rates as a table (nothing is written)."""
+    from .ocp.sensitivity import rates_table
+
+    scenario, route = _load(args)
+    for sentence in warnings_on_route(scenario, route):
+        _warn(sentence)
+    plan = solve(scenario, route, options=SolveOptions(quiet=True))
+    summary = plan.summary()
+    rates = summary["exchange_rates"]
+    values = {key: float(getattr(getattr(scenario, key.split(".")[0]), key.split(".")[1])) for key in rates}
+    goal = "arrival" if "seconds_per_unit" in next(iter(rates.values()), {"seconds_per_unit": 0}) else "distance"
+    print(f"{args.scenario}: {goal} {fixed(summary['total_time_s'] / 3600.0, 4)} h, final SOC {fixed(summary['final_soc'], 3)}; "
+          f"change of the {goal} per unit and per 1 % of each key, at this optimum:")
+    for line in rates_table(rates, values):
+        print(line)
+    for note in summary.get("exchange_rate_notes", []):
+        print(f"note: {note}")
+    return 0
+
+
 def _message(error: PlannerError, args) -> str:
     """The error's sentence; bad input that does not name its file names the scenario."""
     text = str(error)
@@ -120,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
             return _command_routes()
         if args.command == "check":
             return _command_check(args)
+        if args.command == "rates":
+            return _command_rates(args)
         return _command_solve(args)
     except PlannerError as error:
         print(f"planner: {_message(error, args)}", file=sys.stderr)

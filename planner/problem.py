@@ -35,6 +35,7 @@ The transcription into a nonlinear program is a separate choice
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,6 +63,24 @@ BATTERY_GUARD = 0.99
 #: the regenerated power ``F (V - k F)`` is never below 0, exactly 0 at ``F = 0``, and
 #: above the exact floor by ``F eps^2 / (4 (V - k F))`` away from it (1.25e-4 W at 100 N, 20 m/s).
 REGEN_HEADROOM_SMOOTHING = 1e-2
+#: The car's, air's, battery's and sun's numbers the model's expressions read, by name:
+#: numbers here, symbols in the NLP (whose interval functions take them as an input, so
+#: that their structure does not depend on them).  ``sun_scale`` multiplies the sun
+#: model's power (1 for the scenario's own array) [-]; ``capacity_j`` is the battery's [J].
+MODEL_NUMBERS = (
+    "mass_kg",
+    "effective_mass_ratio",
+    "drag_area_m2",
+    "lift_area_m2",
+    "mu1",
+    "mu2_s_per_m",
+    "air_density_kg_m3",
+    "drive_efficiency",
+    "regen_efficiency",
+    "aux_power_w",
+    "sun_scale",
+    "capacity_j",
+)
 
 
 @dataclass
@@ -145,10 +164,22 @@ class VehicleModel:
     def __init__(self, scenario: Scenario, solar_model, wind_model=None):
         car = scenario.car
         self.car = car
-        self.density = scenario.environment.density
+        self.numbers = {
+            "mass_kg": car.mass_kg,
+            "effective_mass_ratio": car.effective_mass_ratio,
+            "drag_area_m2": car.drag_area_m2,
+            "lift_area_m2": car.lift_area_m2,
+            "mu1": car.mu1,
+            "mu2_s_per_m": car.mu2_s_per_m,
+            "air_density_kg_m3": scenario.environment.density,
+            "drive_efficiency": car.drive_efficiency,
+            "regen_efficiency": car.regen_efficiency,
+            "aux_power_w": car.aux_power_w,
+            "sun_scale": 1.0,
+            "capacity_j": scenario.battery.capacity_j,
+        }
         self.solar_model = solar_model
         self.wind_model = wind_model
-        self.effective_mass = car.effective_mass_kg
         self.yaw_factor = (
             physics.YawDragFactor(car.yaw_table_deg, car.yaw_table_factor)
             if car.yaw_table_deg
@@ -157,7 +188,6 @@ class VehicleModel:
         # the car's losses (contract "Car losses"); each None/0 when absent
         self.motor = getattr(scenario, "motor", None)
         battery = scenario.battery
-        self.capacity_j = battery.capacity_j
         self.resistance = getattr(battery, "internal_resistance_ohm", 0.0)
         self.open_circuit_voltage = None
         if self.resistance > 0.0:
@@ -177,6 +207,42 @@ class VehicleModel:
             self.air_temperature = DEFAULT_AIR_TEMPERATURE_K if air is None else air
             # parked, the still-air cell temperature (the charge at stops and nights)
             self.solar_model = ParkedWarmArray(solar_model, self)
+
+    # ---- the numbers -----------------------------------------------------------------
+    def with_numbers(self, numbers: dict) -> "VehicleModel":
+        """The same car with some of :data:`MODEL_NUMBERS` replaced (numbers or CasADi
+        symbols, e.g. an NLP's parameters); the sun model and the losses are shared."""
+        unknown = set(numbers) - set(MODEL_NUMBERS)
+        if unknown:
+            raise KeyError(f"not a model number: {', '.join(sorted(unknown))}")
+        other = copy.copy(self)
+        other.numbers = dict(self.numbers, **numbers)
+        return other
+
+    @property
+    def density(self) -> float:
+        """Air density [kg m^-3]."""
+        return self.numbers["air_density_kg_m3"]
+
+    @property
+    def effective_mass(self):
+        """M_e = ratio * M [kg]."""
+        return self.numbers["effective_mass_ratio"] * self.numbers["mass_kg"]
+
+    @property
+    def capacity_j(self):
+        """The battery's usable capacity [J]."""
+        return self.numbers["capacity_j"]
+
+    @property
+    def drive_efficiency(self):
+        """Battery to wheel while driving, without ``[motor]`` [-]."""
+        return self.numbers["drive_efficiency"]
+
+    @property
+    def aux_power_w(self):
+        """Constant electrical load [W]."""
+        return self.numbers["aux_power_w"]
 
     # ---- which losses the car has ---------------------------------------------------
     @property
@@ -231,11 +297,11 @@ class VehicleModel:
         return physics.road_load(
             speed,
             grade,
-            mass=self.car.mass_kg,
-            drag_area=self.car.drag_area_m2,
-            lift_area=self.car.lift_area_m2,
-            mu1=self.car.mu1,
-            mu2=self.car.mu2_s_per_m,
+            mass=self.numbers["mass_kg"],
+            drag_area=self.numbers["drag_area_m2"],
+            lift_area=self.numbers["lift_area_m2"],
+            mu1=self.numbers["mu1"],
+            mu2=self.numbers["mu2_s_per_m"],
             density=self.density,
             axial_air_speed=axial,
             lateral_air_speed=lateral,
@@ -253,7 +319,7 @@ class VehicleModel:
 
     def weight_along(self, grade):
         """W_x = M g sin(alpha) [N] on ``grade`` [rad]."""
-        return physics.weight_along_road(self.car.mass_kg * physics.STANDARD_GRAVITY, grade)
+        return physics.weight_along_road(self.numbers["mass_kg"] * physics.STANDARD_GRAVITY, grade)
 
     def kinetic_energy_rate(self, speed, drive, regen, brake, grade, distance=0.0, time=0.0, heading_deg=None):
         """d(v^2/2)/ds = (F_d - F_r - F_b - D - R - W_x) / M_e [m s^-2]."""
@@ -271,8 +337,8 @@ class VehicleModel:
         return physics.traction_energy_per_metre(
             drive,
             regen,
-            drive_efficiency=self.car.drive_efficiency,
-            regen_efficiency=self.car.regen_efficiency,
+            drive_efficiency=self.numbers["drive_efficiency"],
+            regen_efficiency=self.numbers["regen_efficiency"],
         )
 
     def motor_loss_power(self, speed, drive, regen):
@@ -299,7 +365,7 @@ class VehicleModel:
         """
         car = self.car
         if not self.has_motor_losses:
-            return drive * speed / car.drive_efficiency - regen * speed * car.regen_efficiency
+            return drive * speed / self.numbers["drive_efficiency"] - regen * speed * self.numbers["regen_efficiency"]
         motor = self.motor
         k = motor.force2_loss_w_per_n2
         drawn = losses.motor_drive_power(speed, drive, motor.constant_loss_w, motor.speed_loss_w_s_per_m,
@@ -325,24 +391,26 @@ class VehicleModel:
         """
         power = self.solar_model.power_w(distance, time)
         if not self.has_array_temperature:
-            return power
+            return power * self.numbers["sun_scale"]
         air = 0.0 if speed is None else self.air_speed(speed, distance, time, heading_deg, wind)
         return self.temperature_corrected_sun(power, air)
 
     def temperature_corrected_sun(self, reference_power, air_speed):
-        """The array's power [W] from its power at 25 degC cells [W] and the air speed [m s^-1]."""
+        """The array's power [W] from the sun model's power at 25 degC cells [W] (before
+        ``sun_scale``: a larger array at the same irradiance runs as warm) and the air
+        speed [m s^-1]."""
         if not self.has_array_temperature:
-            return reference_power
+            return reference_power * self.numbers["sun_scale"]
         irradiance = reference_power * self.irradiance_per_power
         u0, u1 = self.faiman
         cell = losses.cell_temperature_faiman(irradiance, self.air_temperature, air_speed, u0, u1)
         factor = losses.array_efficiency_at_temperature(1.0, self.temperature_coefficient, cell)
-        return reference_power * factor
+        return reference_power * self.numbers["sun_scale"] * factor
 
     def bus_power(self, distance, time, speed=None, heading_deg=None, wind=None):
         """Non-traction battery power P_aux - P_sun [W] (positive = discharge); the array's
         temperature (if modelled) at ``speed`` (None: parked, still air)."""
-        return self.car.aux_power_w - self.sun_power(distance, time, speed, heading_deg, wind)
+        return self.numbers["aux_power_w"] - self.sun_power(distance, time, speed, heading_deg, wind)
 
     def terminal_power(self, speed, drive, regen, distance, time, heading_deg=None, wind=None):
         """Power at the battery's terminals [W], positive = discharge: traction + aux - sun."""
@@ -381,10 +449,10 @@ class VehicleModel:
                 drive,
                 regen,
                 speed,
-                drive_efficiency=self.car.drive_efficiency,
-                regen_efficiency=self.car.regen_efficiency,
-                aux_power=self.car.aux_power_w,
-                solar_power=self.solar_model.power_w(distance, time),
+                drive_efficiency=self.numbers["drive_efficiency"],
+                regen_efficiency=self.numbers["regen_efficiency"],
+                aux_power=self.numbers["aux_power_w"],
+                solar_power=self.sun_power(distance, time),
             )
         terminal = self.terminal_power(speed, drive, regen, distance, time, heading_deg)
         if self.has_resistance:

@@ -587,10 +587,13 @@ class TableSolar(SolarModel):
         """
         columns = ("irradiance_w_m2", "power_w")
         table = read_grid_table(path, [columns], non_negative=columns)
-        if "irradiance_w_m2" in table.columns:
+        per_array = "irradiance_w_m2" in table.columns
+        if per_array:
             irradiance = table.columns.pop("irradiance_w_m2")
             table.columns["power_w"] = irradiance * (array_area_m2 * array_efficiency)
-        return cls(table, source=Path(path).name)
+        model = cls(table, source=Path(path).name)
+        model.per_array = per_array  # the power scales with the array's area and efficiency
+        return model
 
     def power_w(self, distance_m, time_s):
         """Tabled power while driving [W] (see :meth:`SolarModel.power_w`)."""

@@ -390,24 +390,26 @@ def test_without_loss_keys_the_battery_row_is_the_constant_efficiency_one():
     import casadi as ca
 
     from planner.ocp.program import Scales
-    from planner.ocp.transcriptions import trapezoidal_interval
+    from planner.ocp.transcriptions import phase_numbers, trapezoidal_interval
     from planner.problem import VehicleModel
     from planner.solar import ConstantSolar
 
-    scenario = make_scenario(car={"drive_efficiency": 0.9, "regen_efficiency": 0.7, "max_regen_force_n": 200.0})
+    scenario = make_scenario(car={"drive_efficiency": 0.9, "regen_efficiency": 0.7, "max_regen_force_n": 200.0, "aux_power_w": 30.0})
     model = VehicleModel(scenario, ConstantSolar(800.0))
     assert not model.has_losses
     scales = Scales(speed_mps=20.0, energy_j=1e6, time_s=1000.0, force_n=50.0, typical_force_n=40.0)
-    interval = trapezoidal_interval(model, scales, with_heading=False)
+    interval = trapezoidal_interval(model, with_heading=False)
+    numbers = phase_numbers(model, scales, {}, 1e6, 1.0).interval
     assert interval.n_out() == 2  # defects and wheel power only: no terminal rows
     rng = np.random.default_rng(3)
     for _ in range(5):
         va, vb, ea, eb, ta, tb = rng.uniform([1, 1, 1e6, 1e6, 0, 10], [30, 30, 2e6, 2e6, 5, 60])
         drive, regen, brake = rng.uniform(0, 200, 3)
         sa, sb = 1000.0, 1000.0 + rng.uniform(50, 500)
-        bus_a, bus_b = rng.uniform(-900, 100, 2)
+        sun_a, sun_b = rng.uniform(0, 1000, 2)
         defects, _ = interval([va, ea, ta], [vb, eb, tb], [drive, regen, brake], [sa, 0, 0], [sb, 0, 0],
-                              [bus_a, 0, 0], [bus_b, 0, 0], 0.0)
+                              [sun_a, 0, 0], [sun_b, 0, 0], 0.0, numbers)
         ds = sb - sa
+        bus_a, bus_b = 30.0 - sun_a, 30.0 - sun_b
         row = (eb - ea) + ds * (drive / 0.9 - regen * 0.7) + (tb - ta) * 0.5 * (bus_a + bus_b)
         assert float(defects[2]) == pytest.approx(row / (ds * scales.force_n / 0.9), rel=1e-12, abs=1e-12)

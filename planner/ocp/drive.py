@@ -22,8 +22,11 @@ mesh refinement the check asks for, the floor reserve and the fallbacks, for eve
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 import time as _time
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 
 import casadi as ca
@@ -44,7 +47,9 @@ from .guesses import (
 )
 from .nlp import build_race_nlp, pack_guess, solved_phases
 from .phases import DEADLINE, MIN_PHASE_M, Event, RaceContext, describe_ordering, phase_boundary, phases_of, position
+from .parameters import RaceParameters, scenario_value
 from .program import SUCCESS, Scales, describe_status, ipopt_options, run_solver
+from .sensitivity import exchange_rates
 from .solution import assemble, phase_plans, summaries
 from .transcriptions import Trapezoidal, transcription_named
 
@@ -80,6 +85,10 @@ class SolveOptions:
         dip below it [-]
     max_orderings : most orderings of events tried [-]
     phase_refine_share : share of a phase's intervals each failing measure may split [-]
+    solvers : a :class:`SolverCache` shared by the solves of one race and its variants
+        (sweep cases, other parameter values): a mesh solved before is solved again by
+        its built solver, and a variant starts on the last accepted mesh from that
+        plan, primal and dual; None builds every solver anew
     """
 
     quiet: bool = True
@@ -97,6 +106,7 @@ class SolveOptions:
     floor_reserve_factor: float = 1.5
     max_orderings: int = 8
     phase_refine_share: float = 0.2
+    solvers: "SolverCache | None" = None
 
 
 #: IPOPT's bound_push and bound_frac where a day's end sits on its clock bound [-]: the
@@ -118,6 +128,9 @@ class Solution:
     arrival_s : arrival at the finish [s]; iterations : IPOPT iterations [-]
     status : IPOPT's status in words; seconds : wall time of the solve [s]
     start : the name of the first guess it came from
+    parameter_keys : the NLP's parameters, dotted scenario keys
+    gradient : the derivative of :attr:`score` by each parameter at the optimum, from
+        IPOPT's multipliers [s or m per unit of the key] (:mod:`planner.ocp.sensitivity`)
     """
 
     ordering: tuple
@@ -130,6 +143,11 @@ class Solution:
     status: str
     seconds: float
     start: str
+    parameter_keys: tuple = ()
+    gradient: np.ndarray | None = None
+    raw: dict | None = field(default=None, repr=False)
+    limits: tuple | None = None
+    reserve_j: float = 0.0
 
     @property
     def distance_m(self) -> float:
@@ -167,6 +185,109 @@ class FirstGuess:
     scales: Scales
     tentative: InfeasibleError | None
     name: str
+
+
+#: IPOPT's options for a start from a previous optimum, primal and dual: its point and
+#: multipliers kept (pushed off their bounds by almost nothing), the barrier started near
+#: where that solve ended.
+WARM_START_IPOPT = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-9,
+    "ipopt.warm_start_bound_frac": 1e-9,
+    "ipopt.warm_start_slack_bound_push": 1e-9,
+    "ipopt.warm_start_slack_bound_frac": 1e-9,
+    "ipopt.warm_start_mult_bound_push": 1e-9,
+    "ipopt.mu_init": 1e-6,
+}
+
+
+class SolverCache:
+    """Built solvers keyed by the race's structure (the scenario without its parameter
+    keys, the route), the transcription, the ordering of events, the mesh and IPOPT's
+    options; and, by race structure and transcription, the last accepted mesh.
+
+    Every solver of a mesh is built from the first NLP laid on it (its *builder*, whose
+    numbers other than the parameters are those of every race of that structure), and
+    every later race on the mesh is laid as the builder was (:class:`planner.ocp.nlp.NLPLayout`),
+    so that its bounds, guesses and optima are in the builder's raw units.
+
+    Parameters
+    ----------
+    size : most solvers kept [-] (each holds its derivative functions)
+    """
+
+    def __init__(self, size: int = 16):
+        self.size = int(size)
+        self._solvers: OrderedDict = OrderedDict()
+        self._builders: OrderedDict = OrderedDict()
+        self._meshes: dict = {}
+        self._optima: dict = {}
+        self.hits = 0
+        self.builds = 0
+
+    @staticmethod
+    def structure(ctx, transcription, keys) -> str:
+        """A fingerprint of what the NLP lays in as numbers: the scenario without the
+        parameter keys, the route, the sun's reach."""
+        data = dataclasses.asdict(ctx.scenario)
+        for key in keys:
+            section, name = key.split(".")
+            data.get(section, {}).pop(name, None)
+        route = ctx.route
+        digest = hashlib.sha1()
+        for array in (route.distance_m, route.elevation_m):
+            digest.update(np.ascontiguousarray(np.asarray(array, dtype=float)).tobytes())
+        return repr((data, transcription.name, ctx.horizon_s, digest.hexdigest(), type(ctx.model.solar_model).__name__))
+
+    @staticmethod
+    def mesh_key(structure, ordering, phases) -> tuple:
+        """The key of a mesh of a race: its structure, ordering of events and phases' nodes."""
+        taus = tuple(hashlib.sha1(np.ascontiguousarray(p.tau).tobytes()).hexdigest() for p in phases)
+        return (structure, tuple(ordering), taus)
+
+    def optimum(self, mesh) -> dict | None:
+        """The last optimum found on a mesh (``x``, ``lam_x``, ``lam_g``, ``p``: raw vectors), or None."""
+        return self._optima.get(mesh)
+
+    def remember(self, mesh, raw: dict) -> None:
+        self._optima[mesh] = raw
+        while len(self._optima) > self.size:
+            self._optima.pop(next(iter(self._optima)))
+
+    def builder(self, mesh):
+        """The first NLP laid on a mesh (:class:`planner.ocp.nlp.RaceNLP`), or None."""
+        return self._builders.get(mesh)
+
+    def set_builder(self, mesh, problem) -> None:
+        self._builders[mesh] = problem
+        for key in [key for key in self._solvers if key[:-1] == mesh]:
+            del self._solvers[key]  # built from an NLP laid otherwise
+        self._optima.pop(mesh, None)
+        while len(self._builders) > self.size:
+            old, _ = self._builders.popitem(last=False)
+            self._optima.pop(old, None)
+
+    def solver(self, mesh, options: dict):
+        """The solver of a mesh's builder with IPOPT's ``options``, built on first use."""
+        key = mesh + (repr(sorted(options.items())),)
+        solver = self._solvers.get(key)
+        if solver is None:
+            solver = ca.nlpsol("race", "ipopt", self._builders[mesh].nlp, options)
+            self._solvers[key] = solver
+            self.builds += 1
+            while len(self._solvers) > self.size:
+                self._solvers.popitem(last=False)
+        else:
+            self._solvers.move_to_end(key)
+            self.hits += 1
+        return solver
+
+    def last_mesh(self, structure):
+        """(ordering, phases, nights, solution) of the last plan accepted for this structure, or None."""
+        return self._meshes.get(structure)
+
+    def accept(self, structure, solution) -> None:
+        self._meshes[structure] = (solution.ordering, solution.phases, dict(solution.nights), solution)
 
 
 @dataclass
@@ -237,24 +358,61 @@ def solve_mesh(ctx, ordering, phases, nights, starts, transcription, scales, run
     solver_options = ctx.scenario.solver
     limits = limits or (solver_options.max_iterations, None)
     push = BOUND_PUSH if any(p.movable for p in phases) else None
+    cache = getattr(ctx.options, "solvers", None)
+    options = ipopt_options(ctx.options.quiet, limits[0], solver_options.tolerance, limits[1], push)
     for start in starts:
         clock = _time.perf_counter()
         guessed_nights = dict(nights)
         guesses = guess_phases(ctx, phases, guessed_nights, start, transcription)
-        problem = build_race_nlp(ctx, phases, guesses, guessed_nights, scales, transcription, reserve_j)
-        options = ipopt_options(ctx.options.quiet, limits[0], solver_options.tolerance, limits[1], push)
-        solver = ca.nlpsol("race", "ipopt", problem.nlp, options)
-        result, stats = run_solver(solver, dict(problem.bounds, x0=pack_guess(problem, guesses, guessed_nights)))
+        builder = mesh = optimum = None
+        if cache is not None:
+            keys = RaceParameters.of(ctx.scenario, ctx.model).keys
+            mesh = SolverCache.mesh_key(SolverCache.structure(ctx, transcription, keys), ordering, phases)
+            builder = cache.builder(mesh)
+        # laid as the mesh's solvers were built
+        layout = builder.layout if builder is not None else None
+        problem = build_race_nlp(ctx, phases, guesses, guessed_nights, scales, transcription, reserve_j, layout)
+        if cache is None:
+            solver = ca.nlpsol("race", "ipopt", problem.nlp, options)
+        else:
+            if builder is None or not _same_program(builder, problem):
+                if builder is not None:  # laid otherwise after all: this race's own NLP
+                    problem = build_race_nlp(ctx, phases, guesses, guessed_nights, scales, transcription, reserve_j)
+                cache.set_builder(mesh, problem)
+            optimum = cache.optimum(mesh) if start.warm else None
+            solver = cache.solver(mesh, options if optimum is None else dict(options, **WARM_START_IPOPT))
+        arguments = dict(problem.bounds, x0=pack_guess(problem, guesses, guessed_nights, problem.p), p=problem.p)
+        if optimum is not None:
+            # the last optimum on this mesh (a neighbouring case or bound): primal and dual
+            arguments.update(x0=optimum["x"], lam_x0=optimum["lam_x"], lam_g0=optimum["lam_g"])
+        result, stats = run_solver(solver, arguments)
         status = stats.get("return_status", "unknown")
         count = int(stats.get("iter_count", 0))
         run.iterations += count
         run.attempts.append(f"{start.name} start, {sum(p.tau.size for p in phases)} nodes: {describe_status(status)}")
         if stats.get("success") or status in SUCCESS:
-            solved_nights, nodes, values = solved_phases(ctx, problem, phases, result["x"], transcription)
+            raw = {name: np.asarray(result[name], dtype=float).ravel() for name in ("x", "lam_x", "lam_g")}
+            raw["p"] = problem.p
+            if cache is not None:
+                cache.remember(mesh, raw)
+            solved_nights, nodes, values = solved_phases(ctx, problem, phases, result["x"], transcription, problem.p)
             arrival = float(values[-1]["time"][-1])
             seconds = _time.perf_counter() - clock
-            return Solution(tuple(ordering), phases, solved_nights, nodes, values, arrival, count, describe_status(status), seconds, start.name)
+            # CasADi's lam_p is minus the optimal objective's derivative by p
+            gradient = -np.asarray(result["lam_p"], dtype=float).ravel() * problem.objective_scale
+            return Solution(
+                tuple(ordering), phases, solved_nights, nodes, values, arrival, count, describe_status(status), seconds,
+                start.name, problem.parameters.keys, gradient, raw, limits, reserve_j,
+            )
     return None
+
+
+def _same_program(built, laid) -> bool:
+    """True when a newly laid NLP has the variables, rows and parameters of a built one."""
+    sizes = lambda problem: (
+        problem.nlp["x"].numel(), problem.nlp["g"].numel(), problem.parameters.keys, problem.layout.night_ranges
+    )
+    return sizes(built) == sizes(laid)
 
 
 # ---- the order of events ------------------------------------------------------------------
@@ -444,11 +602,41 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
     return solution, plans, check, round_index, reserve_j, meshes, largest
 
 
+def _from_neighbour(ctx: RaceContext, transcription, neighbour, first: FirstGuess, run: _Run):
+    """A variant of a race solved before (other parameter values), on that plan's mesh and
+    ordering by its built solver, from that optimum, primal and dual: (solution, history,
+    stable), or (None, None, None) when there is none, it fails, or the ordering moves."""
+    if neighbour is None:
+        return None, None, None
+    ordering, phases, nights, previous = neighbour
+    start = Start("neighbouring plan", previous.speed_function(0.5 if ctx.has_events else 0.0), shaped=False, warm=True)
+    solution = solve_mesh(ctx, ordering, phases, nights, [start], transcription, first.scales, run, previous.reserve_j, previous.limits)
+    if solution is None or ctx.has_events and (next_ordering(ctx, solution) or stale_mesh(ctx, solution)):
+        return None, None, None
+    run.first_solve_s = solution.seconds
+    history = [
+        {
+            "ordering": describe_ordering(ordering, ctx.stops),
+            "status": solution.status,
+            "arrival_time_s": solution.arrival_s,
+            "distance_m": solution.distance_m,
+            "solve_time_s": solution.seconds,
+        }
+    ]
+    return solution, history, True
+
+
 def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=None) -> Plan:
     clock = _time.perf_counter()
     run = _Run()
     first = first_guess(ctx, options, transcription, cruise)
-    best, history, stable = search_orderings(ctx, options, transcription, first, run)
+    cache, structure = options.solvers, None
+    best = None
+    if cache is not None:
+        structure = SolverCache.structure(ctx, transcription, RaceParameters.of(ctx.scenario, ctx.model).keys)
+        best, history, stable = _from_neighbour(ctx, transcription, cache.last_mesh(structure), first, run)
+    if best is None:
+        best, history, stable = search_orderings(ctx, options, transcription, first, run)
     if best is None:
         if first.tentative is not None:
             raise first.tentative
@@ -462,7 +650,14 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
             f"{str(failure).rstrip('.')} (tried: {len(run.attempts)} solves over {meshes} meshes of "
             f"{best.node_count} to {largest} nodes; last attempt, {run.attempts[-1]})."
         ) from None
+    if cache is not None:
+        cache.accept(structure, solution)
     plan = assemble(ctx, solution.phases, plans)
+    values_of_keys = [scenario_value(ctx.scenario, key) for key in solution.parameter_keys]
+    rates, rate_notes = exchange_rates(ctx, solution.parameter_keys, values_of_keys, solution.gradient, solution.values)
+    plan.summary_extra["exchange_rates"] = rates
+    if rate_notes:
+        plan.summary_extra["exchange_rate_notes"] = rate_notes
     plan.summary_extra.update(
         {
             "solve_time_s": _time.perf_counter() - clock,

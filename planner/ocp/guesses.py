@@ -41,11 +41,14 @@ class Start:
     speed_at : callable node distances [m] -> speeds [m s^-1]
     shaped : True: held under the car's speed envelope and joined to fixed start and
         finish speeds by ramps; False: taken as it is (a previous plan)
+    warm : start from the last optimum of the mesh's built solver, primal and dual,
+        where there is one (the speeds then serve only to lay the NLP)
     """
 
     name: str
     speed_at: Callable
     shaped: bool = True
+    warm: bool = False
 
 
 @dataclass

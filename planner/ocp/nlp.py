@@ -20,9 +20,10 @@ import numpy as np
 
 from ..problem import CREEP_SPEED, OVERLAP_PENALTY
 from .guesses import PhaseGuess
+from .parameters import RaceParameters
 from .phases import DEADLINE, MIN_PHASE_M, RaceContext, link_charge, link_time, phase_boundary, position
 from .program import Program, Scales
-from .transcriptions import PhaseBounds, PhaseEnds, PhaseRoute, Transcription
+from .transcriptions import PhaseBounds, PhaseEnds, PhaseRoute, Transcription, phase_numbers
 
 #: Price of spilling solar energy (in a battery row or at a link), per typical road load
 #: times the route length (about the race's traction energy), relative to the scaled
@@ -33,8 +34,31 @@ POSITION_SCALE_M = 1.0e4
 
 
 @dataclass
+class NLPLayout:
+    """What a built NLP fixed besides its mesh and the race: its scales, each phase's
+    clock offset and scale [s], each phase's spill zone, and the parameter values it was
+    built with.  The same NLP is laid again from its layout for other guesses, bounds and
+    parameter values, so that one built solver serves them.
+    """
+
+    scales: Scales
+    offsets: list
+    time_scales: np.ndarray
+    spill_zones: list
+    built: np.ndarray
+    night_ranges: list = None
+
+
+@dataclass
 class RaceNLP:
-    """A race's NLP for ``casadi.nlpsol``, its bounds and the maps back to phases."""
+    """A race's NLP for ``casadi.nlpsol``, its bounds, its parameters (``p``, with the
+    values it was built with) and the maps back to phases.
+
+    Attributes
+    ----------
+    objective_scale : the objective is the arrival over this [s], or minus the distance
+        over it for a race for distance [m]
+    """
 
     program: Program
     nlp: dict
@@ -42,6 +66,10 @@ class RaceNLP:
     offsets: list
     nights: list
     deadline: bool = False
+    parameters: RaceParameters | None = None
+    objective_scale: float = 1.0
+    p: np.ndarray | None = None
+    layout: NLPLayout | None = None
 
 
 def ramp_lengths_m(ctx: RaceContext) -> tuple[float, float]:
@@ -111,7 +139,9 @@ def _phase_route(ctx: RaceContext, phase, nodes, guess_nodes_m, with_heading: bo
     )
 
 
-def _phase_bounds(ctx, transcription, phase, index, count, guess: PhaseGuess, reserve_j: float, ramps, time_scale_s: float) -> PhaseBounds:
+def _phase_bounds(
+    ctx, transcription, phase, index, count, guess: PhaseGuess, reserve_j: float, ramps, time_scale_s: float, ratio: float, offset=None, zone=None
+) -> PhaseBounds:
     clock = ctx.clock
     nodes_m = guess.nodes_m
     n = nodes_m.size
@@ -123,8 +153,10 @@ def _phase_bounds(ctx, transcription, phase, index, count, guess: PhaseGuess, re
         energy_low[0] = energy_high[0] = ctx.initial_energy_j
     if index == count - 1:
         energy_low[-1] = max(floor, ctx.final_min_energy_j)
+    # in units of the capacity the NLP was laid for (ratio: this race's over that one)
+    energy_low, energy_high, floor, ceiling = energy_low / ratio, energy_high / ratio, floor / ratio, ctx.max_energy_j / ratio
     # Clock: an offset (the guessed departure) plus a scaled variable, so its raw value is O(1).
-    offset = float(guess.values["time"][0])
+    offset = float(guess.values["time"][0]) if offset is None else offset
     opening = clock.departure_s(phase.day) if phase.day == clock.first_day else clock.open_s(phase.day)
     close = ctx.closing_s(phase.day)
     time_low, time_high = np.full(n, opening), np.full(n, close if math.isfinite(close) else np.inf)
@@ -139,11 +171,12 @@ def _phase_bounds(ctx, transcription, phase, index, count, guess: PhaseGuess, re
     elif phase.end.kind == "stop" and math.isfinite(close):
         time_high[-1] = close - ctx.stops[phase.end.stop].duration_s
     limit = ctx.speed_limits(nodes_m)
-    return PhaseBounds(speed_low, speed_high, limit, energy_low, energy_high, time_low, time_high, floor, ctx.max_energy_j, offset, time_scale_s)
+    return PhaseBounds(speed_low, speed_high, limit, energy_low, energy_high, time_low, time_high, floor, ceiling, offset, time_scale_s, zone)
 
 
 def build_race_nlp(
-    ctx: RaceContext, phases, guesses, nights: dict, scales: Scales, transcription: Transcription, reserve_j: float = 0.0
+    ctx: RaceContext, phases, guesses, nights: dict, scales: Scales, transcription: Transcription, reserve_j: float = 0.0,
+    layout: NLPLayout | None = None,
 ) -> RaceNLP:
     """All phases, their links and the arrival-time objective as one NLP.
 
@@ -156,11 +189,24 @@ def build_race_nlp(
     scales : variable scales
     transcription : the transcription of every phase
     reserve_j : energy held above the battery's floor at every node [J]
+    layout : lay the NLP as one built before (its scales, clocks, spill zones and
+        parameter values), for the same race with other guesses, bounds or parameter values
     """
     program = Program()
+    parameters = RaceParameters.of(ctx.scenario, ctx.model)
+    p_values = parameters.built
+    if layout is not None:
+        scales = layout.scales
+        parameters.built = layout.built
+    ratio = float(parameters.capacity_ratio(p_values))
+    efficiency = dict(zip(parameters.keys, parameters.built)).get("car.drive_efficiency")
+    numbers = phase_numbers(
+        ctx.model, scales, parameters.model_numbers(), parameters.initial_energy_j(), parameters.capacity_ratio(), efficiency
+    )
     night_vars = {}
+    spans = dict(zip(sorted(k for k in nights if k != DEADLINE), layout.night_ranges)) if layout is not None else {}
     for day in sorted(k for k in nights if k != DEADLINE):
-        ctx.charges.night(day, nights[day])
+        ctx.charges.night(day, nights[day], spans.get(day))
         low, high = ctx.charges.night_range(day)
         night_vars[day] = program.variable(f"night_{day}", 1, POSITION_SCALE_M, low, high, nights[day])
     if DEADLINE in nights:
@@ -178,6 +224,8 @@ def build_race_nlp(
     # each phase's clock scaled by its share of the race's expected driving time
     durations = np.array([float(g.values["time"][-1] - g.values["time"][0]) for g in guesses])
     time_scales = np.maximum(scales.time_s * durations / max(float(np.sum(durations)), 1e-9), 60.0)
+    if layout is not None:
+        time_scales = layout.time_scales
     for index, (phase, guess) in enumerate(zip(phases, guesses)):
         s0, s1 = where(phase.start), where(phase.end)
         nodes = None
@@ -185,8 +233,11 @@ def build_race_nlp(
             nodes = s0 + ca.DM(phase.tau).T * (s1 - s0)
             program.constrain(s1 - s0, POSITION_SCALE_M, MIN_PHASE_M, np.inf)
         route = _phase_route(ctx, phase, nodes, guess.nodes_m, with_heading)
-        bounds = _phase_bounds(ctx, transcription, phase, index, len(phases), guess, reserve_j, ramps, float(time_scales[index]))
-        ends.append(transcription.add_phase(program, ctx.model, scales, index, route, bounds, guess.values))
+        bounds = _phase_bounds(
+            ctx, transcription, phase, index, len(phases), guess, reserve_j, ramps, float(time_scales[index]), ratio,
+            None if layout is None else layout.offsets[index], None if layout is None else layout.spill_zones[index],
+        )
+        ends.append(transcription.add_phase(program, ctx.model, scales, index, route, bounds, guess.values, numbers))
         offsets.append(bounds.time_offset_s)
         ends_at.append(s1)
     spilled = sum((end.spilled for end in ends), ca.DM.zeros(1, 1))
@@ -194,7 +245,7 @@ def build_race_nlp(
         event = phase.end
         if event.kind != "night":
             program.constrain(after.t0 - link_time(ctx, event, before.t1), 60.0)
-        charge = link_charge(ctx, event, before.t1, s1)
+        charge = numbers.sun_scale * link_charge(ctx, event, before.t1, s1)
         program.constrain(after.e0 - before.e1 - charge, scales.energy_j, -np.inf, 0.0)
         spilled = spilled + (before.e1 + charge - after.e0)
     if ctx.final_speed == "initial" and ctx.initial_speed_mps is None:
@@ -213,21 +264,39 @@ def build_race_nlp(
         + SPILL_PRICE * spilled / (scales.typical_force_n * length)
     )
     nlp, bounds = program.nlp(objective)
-    return RaceNLP(program, nlp, bounds, offsets, sorted(k for k in nights if k != DEADLINE), DEADLINE in nights)
+    nlp["p"] = parameters.symbol
+    ranges = [ctx.charges.night_range(day) for day in sorted(night_vars) if day != DEADLINE]
+    laid = NLPLayout(scales, offsets, time_scales, [end.spill_zone for end in ends], parameters.built, ranges)
+    return RaceNLP(
+        program, nlp, bounds, offsets, sorted(k for k in nights if k != DEADLINE), DEADLINE in nights, parameters,
+        scales.time_s if ctx.end_s is None else length, p_values, laid,
+    )
 
 
-def pack_guess(problem: RaceNLP, guesses, nights: dict) -> np.ndarray:
-    """The raw first-guess vector of a race NLP."""
+def pack_guess(problem: RaceNLP, guesses, nights: dict, p=None) -> np.ndarray:
+    """The raw first-guess vector of a race NLP for parameter values ``p`` (those it was built with when None)."""
+    ratio = float(problem.parameters.capacity_ratio(problem.p if p is None else p))
     values = {("deadline" if day == DEADLINE else f"night_{day}"): s for day, s in nights.items()}
     for index, (guess, offset) in enumerate(zip(guesses, problem.offsets)):
         for name, array in guess.values.items():
-            values[f"{name}_{index}"] = array - offset if name == "time" else array
+            if name == "time":
+                array = array - offset
+            elif name == "energy":
+                array = array / ratio  # in units of the capacity the NLP was built with
+            values[f"{name}_{index}"] = array
     return problem.program.pack(values)
 
 
-def solved_phases(ctx: RaceContext, problem: RaceNLP, phases, raw, transcription):
-    """Day ends [m], node distances [m] and physical values of each phase from a solution."""
+def solved_phases(ctx: RaceContext, problem: RaceNLP, phases, raw, transcription, p=None):
+    """Day ends [m], node distances [m] and physical values of each phase from a solution
+    for parameter values ``p`` (those the NLP was built with when None)."""
+    p = problem.p if p is None else p
     values = problem.program.unpack(raw)
+    ratio = float(problem.parameters.capacity_ratio(p))
+    for index in range(len(phases)):
+        values[f"energy_{index}"] = ratio * values[f"energy_{index}"]
+    # the race's first node is the initial energy itself (its variable is a fixed dummy)
+    values["energy_0"][0] = float(problem.parameters.initial_energy_j(p))
     nights = {day: float(values[f"night_{day}"][0]) for day in problem.nights}
     if problem.deadline:
         nights[DEADLINE] = float(values["deadline"][0])

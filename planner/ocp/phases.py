@@ -334,14 +334,17 @@ class ParkedCharge:
         """Charge [J] parked at ``distance_m`` from the close of ``day`` to the next opening."""
         return self.energy_j(distance_m, self.clock.close_s(day), self.clock.open_s(day + 1))
 
-    def night(self, day: int, around_m: float | None = None):
+    def night(self, day: int, around_m: float | None = None, span_m: tuple | None = None):
         """Charge [J] of the night after calendar day ``day``, of where the day ends [m].
 
         The table reaches ``NIGHT_CHARGE_REACH_M`` either side of ``around_m`` (the guess
         of the day's end, given when the table is first asked for; built again when a
-        later guess falls near its edge).  :meth:`night_range` gives its reach.
+        later guess falls near its edge), or over ``span_m`` (low, high) [m] where given
+        (an NLP laid as one before).  :meth:`night_range` gives its reach.
         """
         key = ("night", day)
+        if span_m is not None and self._cache.get(("night_range", day)) != tuple(span_m):
+            self._cache.pop(key, None)
         if key in self._cache:
             low, high = self._cache[("night_range", day)]
             margin = 0.25 * NIGHT_CHARGE_REACH_M
@@ -351,6 +354,8 @@ class ParkedCharge:
         centre = 0.5 * self.length_m if around_m is None else float(around_m)
         low = max(centre - NIGHT_CHARGE_REACH_M, 0.0)
         high = min(centre + NIGHT_CHARGE_REACH_M, self.length_m)
+        if span_m is not None:
+            low, high = (float(x) for x in span_m)
         count = max(4, int(math.ceil((high - low) / NIGHT_CHARGE_STEP_M)))
         spacing = (high - low) / count
         grid = np.linspace(low - 2.0 * spacing, high + 2.0 * spacing, count + 5)

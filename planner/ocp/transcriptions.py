@@ -22,7 +22,10 @@ same interface, so every race (one stretch or many days) is built by one builder
 
 Gravity's work over an interval is the weight times its elevation change in both.
 Each interval's defects are one CasADi ``SX`` function of that interval's states,
-controls and route data, mapped over the phase's intervals.
+controls and route data and of the race's numbers (the car's, the battery's, the sun's
+and the scales, :data:`INTERVAL_NUMBERS`), mapped over the phase's intervals: the
+numbers are an input, so the functions' structure does not depend on them, and the
+NLP's parameters enter there.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from ..guess import interval_controls, node_controls
-from ..problem import VehicleModel
+from ..problem import MODEL_NUMBERS, VehicleModel
 from .program import Program, Scales
 
 #: The friction brakes' work is priced as if it were that force times the drive force [N]:
@@ -48,6 +51,50 @@ SPILL_ZONE = 0.25
 #: Two threads cut the WSC survey's Hessian evaluations from 2.76 s to 2.31 s.
 MAP_PARALLELIZATION = "thread"
 MAP_THREADS = max(1, min(2, os.cpu_count() or 1))
+#: The scales the interval functions read from their ``numbers`` input after
+#: :data:`planner.problem.MODEL_NUMBERS`: the wheel force [N], the speed [m s^-1] and the
+#: battery row's force [N] (the wheel force over the drive efficiency).
+SCALE_NUMBERS = ("force_scale_n", "speed_scale_mps", "battery_row_scale_n")
+#: The interval functions' ``numbers`` input, in order.
+INTERVAL_NUMBERS = MODEL_NUMBERS + SCALE_NUMBERS
+
+
+@dataclass
+class PhaseNumbers:
+    """The race's numbers as the NLP sees them (CasADi expressions of its parameters).
+
+    Attributes
+    ----------
+    interval : the interval functions' ``numbers`` input, a column of :data:`INTERVAL_NUMBERS`
+    model : the car with its numbers as these expressions, for rows outside the interval functions
+    capacity_ratio : the battery's capacity over the one the bounds were laid for [-]
+    initial_energy_j : the battery at the race's start [J]
+    sun_scale : the sun model's power multiplier [-]
+    """
+
+    interval: object
+    model: VehicleModel
+    capacity_ratio: object
+    initial_energy_j: object
+    sun_scale: object
+
+
+def phase_numbers(
+    model: VehicleModel, scales: Scales, values: dict, initial_energy_j, capacity_ratio, drive_efficiency=None
+) -> PhaseNumbers:
+    """The numbers of :class:`PhaseNumbers` from model numbers ``values`` (any of
+    :data:`MODEL_NUMBERS`, numbers or CasADi expressions; the rest the model's own);
+    the battery rows are scaled by the wheel force over ``drive_efficiency`` [-] (the
+    car's when None)."""
+    numbers = dict(model.numbers, **values)
+    efficiency = model.car.drive_efficiency if drive_efficiency is None else drive_efficiency
+    scale_numbers = {
+        "force_scale_n": scales.force_n,
+        "speed_scale_mps": scales.speed_mps,
+        "battery_row_scale_n": scales.force_n / efficiency,
+    }
+    column = ca.vertcat(*(numbers[name] for name in MODEL_NUMBERS), *(scale_numbers[name] for name in SCALE_NUMBERS))
+    return PhaseNumbers(column, model.with_numbers(values), capacity_ratio, initial_energy_j, numbers["sun_scale"])
 
 
 @dataclass
@@ -82,10 +129,12 @@ class PhaseBounds:
     ----------
     speed_low, speed_high : [m s^-1]
     speed_limit : the route's and the race's limit at the nodes [m s^-1]
-    energy_low, energy_high : [J]
+    energy_low, energy_high : [J of the capacity the NLP was laid for]
     time_low, time_high : [s]
-    energy_floor, energy_ceiling : the battery's bounds inside intervals [J]
+    energy_floor, energy_ceiling : the battery's bounds inside intervals [J, as above]
     time_offset_s, time_scale_s : the clock is ``offset + scale * raw`` [s]
+    spill_zone : the intervals whose battery row may spill (trapezoidal), or None to
+        choose them from the first guess
     """
 
     speed_low: np.ndarray
@@ -99,6 +148,7 @@ class PhaseBounds:
     energy_ceiling: float
     time_offset_s: float
     time_scale_s: float
+    spill_zone: np.ndarray | None = None
 
 
 @dataclass
@@ -110,6 +160,7 @@ class PhaseEnds:
     v0, v1 : speed [m s^-1]; e0, e1 : battery [J]; t0, t1 : clock [s]
     overlap : drive times braking force over distance, summed [N^2 m]
     spilled : solar energy the battery refused on the spill zone, summed [J]
+    spill_zone : the intervals whose battery row may spill (booleans), or None
     """
 
     v0: object
@@ -120,6 +171,7 @@ class PhaseEnds:
     t1: object
     overlap: object
     spilled: object
+    spill_zone: np.ndarray | None = None
 
 
 def _row(x):
@@ -137,7 +189,9 @@ class Transcription:
         """First-guess controls (and midpoints) for node speeds [m s^-1] and clock [s]."""
         raise NotImplementedError
 
-    def add_phase(self, program: Program, model, scales: Scales, index: int, route: PhaseRoute, bounds: PhaseBounds, guess: dict) -> PhaseEnds:
+    def add_phase(
+        self, program: Program, model, scales: Scales, index: int, route: PhaseRoute, bounds: PhaseBounds, guess: dict, numbers: PhaseNumbers
+    ) -> PhaseEnds:
         """Add one phase's variables and rows to ``program``; its ends and objective terms."""
         raise NotImplementedError
 
@@ -150,10 +204,17 @@ class Transcription:
 
     midpoint_names: tuple = ()
 
-    def _states(self, program, scales, index, bounds, guess, n):
+    def _states(self, program, scales, index, bounds, guess, n, numbers: PhaseNumbers):
         offset = bounds.time_offset_s
         v = program.variable(f"speed_{index}", n, scales.speed_mps, bounds.speed_low, bounds.speed_high, guess["speed"])
-        energy = program.variable(f"energy_{index}", n, scales.energy_j, bounds.energy_low, bounds.energy_high, guess["energy"])
+        # The battery in units of the capacity the bounds were laid for, so that the
+        # capacity (a parameter) scales every node with its bounds; the race's first
+        # node is the initial energy itself (a parameter; its variable is fixed there).
+        energy = numbers.capacity_ratio * program.variable(
+            f"energy_{index}", n, scales.energy_j, bounds.energy_low, bounds.energy_high, guess["energy"]
+        )
+        if index == 0:
+            energy = ca.vertcat(numbers.initial_energy_j, energy[1:])
         clock = offset + program.variable(
             f"time_{index}", n, bounds.time_scale_s, bounds.time_low - offset, bounds.time_high - offset, guess["time"] - offset
         )
@@ -172,10 +233,10 @@ class Trapezoidal(Transcription):
     def control_guess(self, model, stretch, speed, time) -> dict:
         return interval_controls(model, stretch, speed, time)
 
-    def add_phase(self, program, model, scales, index, route, bounds, guess):
+    def add_phase(self, program, model, scales, index, route, bounds, guess, numbers):
         car = model.car
         n = bounds.speed_low.size
-        v, energy, clock = self._states(program, scales, index, bounds, guess, n)
+        v, energy, clock = self._states(program, scales, index, bounds, guess, n, numbers)
         drive, regen, brake = (
             program.variable(f"{name}_{index}", n - 1, scales.force_n, 0.0, bound, guess[name])
             for name, bound in zip(("drive", "regen", "brake"), self._force_bounds(car))
@@ -183,25 +244,23 @@ class Trapezoidal(Transcription):
         nodes = route.nodes
         # The sun and the wind at the nodes, one vectorised call each (their splines are
         # call nodes: evaluated once for all nodes rather than once per interval end).
-        if model.has_array_temperature:
-            # the array's power at 25 degC cells: the interval corrects it at the node speeds
-            bus = _row(model.car.aux_power_w - model.solar_model.power_w(nodes, _row(clock)) + 0.0 * _row(clock))
-        else:
-            bus = _row(model.bus_power(nodes, _row(clock)) + 0.0 * _row(clock))
+        # The sun model's own power (at 25 degC cells): the interval scales it, adds the
+        # aux load, and corrects it at the node speeds where the array's temperature counts.
+        sun = _row(model.solar_model.power_w(nodes, _row(clock)) + 0.0 * _row(clock))
         if model.calm:
             wind = ca.DM.zeros(2, n)
         else:
             east, north = model.wind_model.velocity(nodes, _row(clock))
             wind = ca.vertcat(_row(east + 0.0 * _row(clock)), _row(north + 0.0 * _row(clock)))
-        environment = ca.vertcat(bus, wind)
+        environment = ca.vertcat(sun, wind)
         route_a = ca.vertcat(nodes[:, :-1], route.grade_a, route.heading[:, :-1])
         route_b = ca.vertcat(nodes[:, 1:], route.grade_b, route.heading[:, 1:])
         states_a = ca.vertcat(_row(v[:-1]), _row(energy[:-1]), _row(clock[:-1]))
         states_b = ca.vertcat(_row(v[1:]), _row(energy[1:]), _row(clock[1:]))
         controls = ca.vertcat(_row(drive), _row(regen), _row(brake))
-        interval = trapezoidal_interval(model, scales, route.with_heading)
+        interval = trapezoidal_interval(model, route.with_heading)
         outputs = interval.map(n - 1, MAP_PARALLELIZATION, MAP_THREADS)(
-            states_a, states_b, controls, route_a, route_b, environment[:, :-1], environment[:, 1:], route.interval_grade
+            states_a, states_b, controls, route_a, route_b, environment[:, :-1], environment[:, 1:], route.interval_grade, numbers.interval
         )
         defects, power = outputs[0], outputs[1]
         ds = nodes[:, 1:] - nodes[:, :-1]
@@ -212,9 +271,12 @@ class Trapezoidal(Transcription):
         # the battery may take less than it is offered there, the array's surplus spilled.
         # Spilling is priced, so it happens only where the ceiling forces it; an
         # inequality everywhere costs IPOPT iterations for nothing.
-        span = max(bounds.energy_ceiling - bounds.energy_floor, 1.0)
-        guess_energy = np.asarray(guess["energy"], dtype=float)
-        near_full = np.maximum(guess_energy[1:], guess_energy[:-1]) > bounds.energy_ceiling - SPILL_ZONE * span
+        if bounds.spill_zone is None:
+            span = max(bounds.energy_ceiling - bounds.energy_floor, 1.0)
+            guess_energy = np.asarray(guess["energy"], dtype=float)
+            near_full = np.maximum(guess_energy[1:], guess_energy[:-1]) > bounds.energy_ceiling - SPILL_ZONE * span
+        else:
+            near_full = np.asarray(bounds.spill_zone, dtype=bool)
         program.constrain(ca.vec(defects[:2, :]), 1.0)
         program.constrain(ca.vec(defects[2, :]), 1.0, np.where(near_full, -np.inf, 0.0), 0.0)
         zone = [int(i) for i in np.flatnonzero(near_full)]
@@ -225,13 +287,14 @@ class Trapezoidal(Transcription):
             spilled = -ca.sum2(take(energy[1:] - energy[:-1]) + take(outputs[3]))
         elif zone:
             take = lambda x: _row(x)[:, zone]
-            steps = take(energy[1:] - energy[:-1]) + take(ds) * take(model.traction_energy_rate(drive, regen))
+            bus = numbers.model.aux_power_w - numbers.sun_scale * sun
+            steps = take(energy[1:] - energy[:-1]) + take(ds) * take(numbers.model.traction_energy_rate(drive, regen))
             spilled = -ca.sum2(steps + take(clock[1:] - clock[:-1]) * 0.5 * take(bus[:, 1:] + bus[:, :-1]))
         if np.isfinite(car.max_drive_power_w):
             program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w)
         if model.has_losses:
             _terminal_rows(program, model, outputs[2])
-        return PhaseEnds(v[0], v[-1], energy[0], energy[-1], clock[0], clock[-1], ca.sum2(overlap), spilled)
+        return PhaseEnds(v[0], v[-1], energy[0], energy[-1], clock[0], clock[-1], ca.sum2(overlap), spilled, near_full)
 
 
 class HermiteSimpson(Transcription):
@@ -249,10 +312,10 @@ class HermiteSimpson(Transcription):
         controls["speed_mid"] = middle(speed)
         return controls
 
-    def add_phase(self, program, model, scales, index, route, bounds, guess):
+    def add_phase(self, program, model, scales, index, route, bounds, guess, numbers):
         car = model.car
         n = bounds.speed_low.size
-        v, energy, clock = self._states(program, scales, index, bounds, guess, n)
+        v, energy, clock = self._states(program, scales, index, bounds, guess, n, numbers)
         force_bounds = self._force_bounds(car)
         drive, regen, brake = (
             program.variable(f"{name}_{index}", n, scales.force_n, 0.0, bound, guess[name])
@@ -274,22 +337,24 @@ class HermiteSimpson(Transcription):
         route_b = ca.vertcat(nodes[:, 1:], route.grade_b, route.heading[:, 1:])
         route_m = ca.vertcat(0.5 * (nodes[:, 1:] + nodes[:, :-1]), route.mid_grade, route.mid_heading)
         arguments = [states_a, states_b, controls_a, controls_b, middle, route_a, route_b, route_m, route.interval_grade]
+        # the numbers are the same for every interval (a column, repeated by the map)
+        with_numbers = lambda function, args: function(*args, numbers.interval)
         standing = bounds.speed_high[0] <= 0.0
         stopping = bounds.speed_high[-1] <= 0.0 and (n > 2 or not standing)
         pieces = []
         if standing:
-            first = hermite_simpson_interval(model, scales, route.with_heading, at_rest=True)
-            pieces.append(first(*(a[:, 0] for a in arguments)))
+            first = hermite_simpson_interval(model, route.with_heading, at_rest=True)
+            pieces.append(with_numbers(first, [a[:, 0] for a in arguments]))
             arguments = [a[:, 1:] for a in arguments]
         tail = None
         if stopping:
-            last = hermite_simpson_interval(model, scales, route.with_heading, at_rest=True)
-            tail = last(*(a[:, -1] for a in arguments))
+            last = hermite_simpson_interval(model, route.with_heading, at_rest=True)
+            tail = with_numbers(last, [a[:, -1] for a in arguments])
             arguments = [a[:, :-1] for a in arguments]
         count = arguments[0].shape[1]
         if count > 0:
-            regular = hermite_simpson_interval(model, scales, route.with_heading, at_rest=False)
-            pieces.append(regular.map(count, MAP_PARALLELIZATION, MAP_THREADS)(*arguments))
+            regular = hermite_simpson_interval(model, route.with_heading, at_rest=False)
+            pieces.append(with_numbers(regular.map(count, MAP_PARALLELIZATION, MAP_THREADS), arguments))
         if tail is not None:
             pieces.append(tail)
         outputs = len(pieces[0])
@@ -297,8 +362,8 @@ class HermiteSimpson(Transcription):
         program.constrain(ca.vec(defects), 1.0)
         if terminal:
             _terminal_rows(program, model, terminal[0])
-        # the battery's bounds hold at the midpoints too
-        program.constrain(ca.vec(energy_mid), scales.energy_j, bounds.energy_floor, bounds.energy_ceiling)
+        # the battery's bounds hold at the midpoints too (in units of the laid capacity)
+        program.constrain(ca.vec(energy_mid) / numbers.capacity_ratio, scales.energy_j, bounds.energy_floor, bounds.energy_ceiling)
         if np.isfinite(car.max_drive_power_w):
             program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w)
         return PhaseEnds(v[0], v[-1], energy[0], energy[-1], clock[0], clock[-1], ca.sum2(overlap), ca.DM.zeros(1, 1))
@@ -325,9 +390,10 @@ def _terminal_rows(program: Program, model: VehicleModel, terminal) -> None:
         program.constrain(ca.vec(terminal[1, :]), scale, -np.inf, 0.0)
 
 
-def _node_powers(model: VehicleModel, speed, drive, regen, energy, bus_reference, air_speed):
-    """Terminal and chemical power [W] at one point of an interval (losses only)."""
-    bus = model.car.aux_power_w - model.temperature_corrected_sun(model.car.aux_power_w - bus_reference, air_speed)
+def _node_powers(model: VehicleModel, speed, drive, regen, energy, sun_reference, air_speed):
+    """Terminal and chemical power [W] at one point of an interval (losses only), from the
+    sun model's power at 25 degC cells [W]."""
+    bus = model.aux_power_w - model.temperature_corrected_sun(sun_reference, air_speed)
     terminal = model.traction_power(speed, drive, regen) + bus
     return terminal, model.chemical_power(terminal, energy, guarded=True)
 
@@ -351,27 +417,37 @@ def _interval_symbols(with_heading: bool):
     return route_a, route_b, heading_a, heading_b
 
 
-def trapezoidal_interval(model: VehicleModel, scales: Scales, with_heading: bool) -> ca.Function:
+def _interval_numbers(model: VehicleModel):
+    """The ``numbers`` input of an interval function (SX), the car with those numbers,
+    and the scales by name (:data:`INTERVAL_NUMBERS`)."""
+    numbers = ca.SX.sym("numbers", len(INTERVAL_NUMBERS))
+    named = {name: numbers[i] for i, name in enumerate(INTERVAL_NUMBERS)}
+    symbolic = model.with_numbers({name: named[name] for name in MODEL_NUMBERS})
+    return numbers, symbolic, {name: named[name] for name in SCALE_NUMBERS}
+
+
+def trapezoidal_interval(model: VehicleModel, with_heading: bool) -> ca.Function:
     """Scaled defects of one trapezoidal interval with interval-constant controls.
 
     Kinetic energy: ``(e_b - e_a)/ds = (F_d - F_r - F_b - (DR_a + DR_b)/2 - W sin(alpha_ab)) / M_e``
     with DR drag plus rolling resistance at the nodes and alpha_ab the interval's mean road
     angle from its elevation change.  Time: ``(t_b - t_a)(v_a + v_b) = 2 ds`` (exact when
     ``e`` is linear in ``s``).  Battery: ``E_b - E_a = -ds (F_d/eta_d - F_r eta_r) -
-    (t_b - t_a)(bus_a + bus_b)/2``.  Inputs: states ``(v [m s^-1], E [J], t [s])`` at both
-    ends, controls ``(F_drive, F_regen, F_brake)`` [N], route rows ``(distance [m], grade
-    [rad], heading [deg])`` at both ends, environment rows ``(P_aux - P_sun [W], wind east,
-    north [m s^-1])`` at both ends, the mean grade [rad].  Outputs: the scaled defects and
-    the drive power at both ends [W].
+    (t_b - t_a)(bus_a + bus_b)/2`` with ``bus = P_aux - sun_scale P_sun``.  Inputs: states
+    ``(v [m s^-1], E [J], t [s])`` at both ends, controls ``(F_drive, F_regen, F_brake)``
+    [N], route rows ``(distance [m], grade [rad], heading [deg])`` at both ends,
+    environment rows ``(P_sun [W] of the sun model, wind east, north [m s^-1])`` at both
+    ends, the mean grade [rad], the numbers (:data:`INTERVAL_NUMBERS`).  Outputs: the
+    scaled defects and the drive power at both ends [W].
 
     With the car's losses (:attr:`VehicleModel.has_losses`) the battery row is
     ``E_b - E_a = -dt (P_chem,a + P_chem,b) / 2``, the chemical power at each node from
     the terminal power (traction at the held force and the node speed, aux, the sun at
-    25 degC cells in the environment row corrected at the node's air speed), and two
+    25 degC cells in the environment row scaled and corrected at the node's air speed), and two
     outputs follow: the terminal power and its headroom to ``V_oc^2 / 4R`` at both ends
     (2 x 2) [W], and the energy the row draws [J].
     """
-    car = model.car
+    numbers, model, scales = _interval_numbers(model)
     a, b, u = ca.SX.sym("states_a", 3), ca.SX.sym("states_b", 3), ca.SX.sym("controls", 3)
     route_a, route_b, heading_a, heading_b = _interval_symbols(with_heading)
     env_a, env_b = ca.SX.sym("environment_a", 3), ca.SX.sym("environment_b", 3)
@@ -401,17 +477,20 @@ def trapezoidal_interval(model: VehicleModel, scales: Scales, with_heading: bool
         battery = (eb - ea) + drawn
         outputs = [_terminal_output(model, (terminal_a, terminal_b), (ea, eb)), drawn]
     else:
-        battery = (eb - ea) + ds * model.traction_energy_rate(drive, regen) + dt * 0.5 * (env_a[0] + env_b[0])
+        bus_a, bus_b = (model.aux_power_w - model.temperature_corrected_sun(env[0], None) for env in (env_a, env_b))
+        battery = (eb - ea) + ds * model.traction_energy_rate(drive, regen) + dt * 0.5 * (bus_a + bus_b)
     defects = ca.vertcat(
-        kinetic / (scales.force_n / model.effective_mass),
+        kinetic / (scales["force_scale_n"] / model.effective_mass),
         clock / (2.0 * ds),
-        battery / (ds * scales.force_n / car.drive_efficiency),
+        battery / (ds * scales["battery_row_scale_n"]),
     )
     power = ca.vertcat(drive * va, drive * vb)
-    return ca.Function("trapezoidal_interval", [a, b, u, route_a, route_b, env_a, env_b, mean_grade], [defects, power] + outputs)
+    return ca.Function(
+        "trapezoidal_interval", [a, b, u, route_a, route_b, env_a, env_b, mean_grade, numbers], [defects, power] + outputs
+    )
 
 
-def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: bool, at_rest: bool) -> ca.Function:
+def hermite_simpson_interval(model: VehicleModel, with_heading: bool, at_rest: bool) -> ca.Function:
     """Scaled defects of one separated Hermite-Simpson interval.
 
     For ``x = (e, t, E)`` with ``x' = f``: the Hermite midpoint
@@ -425,8 +504,9 @@ def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: 
     integrates the chemical power with Simpson's weights (``ds/6 (P_a/v_a + 4 P_m/v_m +
     P_b/v_b)``, over the two halves in time at rest) and a fifth output gives the
     terminal power and its headroom to ``V_oc^2 / 4R`` at the three points (2 x 3) [W].
+    The last input is the numbers (:data:`INTERVAL_NUMBERS`).
     """
-    car = model.car
+    numbers, model, scales = _interval_numbers(model)
     a, b = ca.SX.sym("states_a", 3), ca.SX.sym("states_b", 3)
     ua, ub, mid = ca.SX.sym("controls_a", 3), ca.SX.sym("controls_b", 3), ca.SX.sym("middle", 4)
     route_a, route_b, heading_a, heading_b = _interval_symbols(with_heading)
@@ -479,7 +559,7 @@ def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: 
         bus_energy = first_half * 0.5 * (bus_a + bus_m) + second_half * 0.5 * (bus_m + bus_b)
     else:
         bus_energy = ds / 6.0 * (bus_a / va + 4.0 * bus_m / vm + bus_b / vb)
-    accel_scale = scales.force_n / model.effective_mass
+    accel_scale = scales["force_scale_n"] / model.effective_mass
     midpoint = 0.5 * vm * vm - 0.25 * (va * va + vb * vb) - ds / 8.0 * (ka - kb)
     # Simpson's rule for drag, rolling and the controls; gravity from the interval's
     # elevation change, so the work against it is exact (as in the trapezoidal rule).
@@ -491,8 +571,8 @@ def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: 
     defects = ca.vertcat(
         midpoint / (accel_scale * ds),
         kinetic / accel_scale,
-        clock / (ds / scales.speed_mps),
-        battery / (ds * scales.force_n / car.drive_efficiency),
+        clock / (ds / scales["speed_scale_mps"]),
+        battery / (ds * scales["battery_row_scale_n"]),
     )
     power = ca.vertcat(ua[0] * va, um[0] * vm, ub[0] * vb)
     # Driving anywhere in the interval times braking anywhere in it: this also prices
@@ -513,4 +593,6 @@ def hermite_simpson_interval(model: VehicleModel, scales: Scales, with_heading: 
     else:
         energy_mid = 0.5 * (ea + eb) + ds / 8.0 * ((-tra_a - bus_a / va) - (-tra_b - bus_b / vb))
     name = "hermite_simpson_at_rest" if at_rest else "hermite_simpson_interval"
-    return ca.Function(name, [a, b, ua, ub, mid, route_a, route_b, route_m, mean_grade], [defects, power, overlap, energy_mid] + outputs)
+    return ca.Function(
+        name, [a, b, ua, ub, mid, route_a, route_b, route_m, mean_grade, numbers], [defects, power, overlap, energy_mid] + outputs
+    )
