@@ -170,10 +170,15 @@ def survey_scenario(step_m: float, constant_sun_w: float | None = None):
 
     ``constant_sun_w`` [W] replaces the clear sky by a constant sun, for comparison.
     """
+    return planner.scenario_from_dict(survey_data(step_m, constant_sun_w))
+
+
+def survey_data(step_m: float, constant_sun_w: float | None = None) -> dict:
+    """The benchmark race's scenario as a dict of sections (:func:`survey_scenario`)."""
     sun = {"model": "clear-sky", "array_area_m2": 4.0, "array_efficiency": 0.24}
     if constant_sun_w is not None:
         sun = {"model": "constant", "power_w": constant_sun_w}
-    return planner.scenario_from_dict(
+    return (
         {
             "route": {"builtin": "flat_track", "step_m": step_m},  # replaced by the survey
             "car": {"mass_kg": 300.0, "drag_area_m2": 0.1, "mu1": 0.004, "drive_efficiency": 0.90, "max_drive_power_w": 5000.0},

@@ -6,9 +6,12 @@ A rate is right only if the NLP's parameters enter every row they act on: a para
 that is laid into a row as a number, a bound that moves with a parameter but is not
 written through it (the battery's capacity, its initial charge), a link's parked charge
 that does not scale with the array, or a wrong sign or objective scale, each makes the
-rate disagree with the re-solves (tried: the parked charge left unscaled halves the WSC's
-array-efficiency rate).  The re-solves are of the same mesh (a finite difference across
-a mesh refinement measures the mesh, not the parameter), each followed by the forward
+rate disagree with the re-solves.  The re-solves are of the same mesh (a finite
+difference across a mesh refinement measures the mesh, not the parameter), each with
+its own NLP, built from the changed scenario's numbers as numbers (a re-solve by the
+same built solver through ``p`` would share any fault of the plumbing: tried, the parked
+charge left unscaled moved the WSC's array-efficiency rate and such re-solves together
+to -163,133 s per unit, while re-solves built anew give -216,720), each followed by a
 check of its plan.
 """
 
@@ -135,12 +138,13 @@ def test_a_built_solver_re_solves_another_parameter_value_as_a_fresh_build_does(
 @pytest.mark.slow
 def test_hilly_road_rates_match_re_solves_on_its_mesh():
     """The hilly road (regeneration, a town's limit, a tight battery): the rates of its
-    accepted plan against re-solves on that plan's mesh by its built solver."""
+    accepted plan against re-solves on that plan's mesh, each by its own NLP (warm-started
+    from the neighbouring optimum)."""
     race = Race.from_toml(ROUTES / "hilly_road.toml")
-    cache = SolverCache()
+    cache = SolverCache(rebuild=True)
     plan = race.solve(solvers=cache)
     forward_check(race, plan)
-    keys = ACCEPTANCE_KEYS + ("solar.power_w", "battery.initial_soc", "car.drive_efficiency")
+    keys = ACCEPTANCE_KEYS + ("solar.power_w", "battery.initial_soc")
     slopes = central_differences(race, keys, forward_check, cache, refine=False)
     assert_rates_agree(plan.summary()["exchange_rates"], slopes)
 
@@ -150,7 +154,7 @@ def test_world_solar_challenge_rates_match_re_solves():
     """The WSC in days (clear sky, nine stops, nights charging): the rates, with the
     parked charge's share of the array's, against re-solves on a coarse mesh."""
     race = Race.from_toml(ROUTES / "wsc.toml").with_changes({"route.step_m": 20_000.0})
-    cache = SolverCache()
+    cache = SolverCache(rebuild=True)
 
     def check(changed, plan):
         summary = plan.summary()

@@ -214,10 +214,14 @@ class SolverCache:
     Parameters
     ----------
     size : most solvers kept [-] (each holds its derivative functions)
+    rebuild : build every race's solver from its own NLP (its numbers laid in as numbers,
+        not through the parameters), sharing only the meshes, their layout and the optima:
+        slower, and independent of how the parameters enter the NLP (for checks of it)
     """
 
-    def __init__(self, size: int = 16):
+    def __init__(self, size: int = 16, rebuild: bool = False):
         self.size = int(size)
+        self.rebuild = bool(rebuild)
         self._solvers: OrderedDict = OrderedDict()
         self._builders: OrderedDict = OrderedDict()
         self._meshes: dict = {}
@@ -371,8 +375,13 @@ def solve_mesh(ctx, ordering, phases, nights, starts, transcription, scales, run
             builder = cache.builder(mesh)
         # laid as the mesh's solvers were built
         layout = builder.layout if builder is not None else None
+        if layout is not None and cache.rebuild:
+            layout = replace(layout, built=None)  # this race's own numbers, laid as the mesh was
         problem = build_race_nlp(ctx, phases, guesses, guessed_nights, scales, transcription, reserve_j, layout)
-        if cache is None:
+        if cache is not None and cache.rebuild and builder is not None and _same_program(builder, problem):
+            optimum = cache.optimum(mesh) if start.warm else None
+            solver = ca.nlpsol("race", "ipopt", problem.nlp, options if optimum is None else dict(options, **WARM_START_IPOPT))
+        elif cache is None:
             solver = ca.nlpsol("race", "ipopt", problem.nlp, options)
         else:
             if builder is None or not _same_program(builder, problem):
@@ -602,17 +611,25 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
     return solution, plans, check, round_index, reserve_j, meshes, largest
 
 
-def _from_neighbour(ctx: RaceContext, transcription, neighbour, first: FirstGuess, run: _Run):
+def _from_neighbour(ctx: RaceContext, transcription, cache: SolverCache, structure, run: _Run):
     """A variant of a race solved before (other parameter values), on that plan's mesh and
     ordering by its built solver, from that optimum, primal and dual: (solution, history,
-    stable), or (None, None, None) when there is none, it fails, or the ordering moves."""
+    stable, first guess), or Nones when there is none, it fails, or the ordering moves.
+    The first guess is that plan's (its scales, and its speeds as the start to fall back
+    on), so that the variant needs no cruise of its own."""
+    neighbour = cache.last_mesh(structure)
     if neighbour is None:
-        return None, None, None
+        return None, None, None, None
     ordering, phases, nights, previous = neighbour
     start = Start("neighbouring plan", previous.speed_function(0.5 if ctx.has_events else 0.0), shaped=False, warm=True)
-    solution = solve_mesh(ctx, ordering, phases, nights, [start], transcription, first.scales, run, previous.reserve_j, previous.limits)
+    builder = cache.builder(SolverCache.mesh_key(structure, ordering, phases))
+    if builder is None:
+        return None, None, None, None
+    scales = builder.layout.scales
+    solution = solve_mesh(ctx, ordering, phases, nights, [start], transcription, scales, run, previous.reserve_j, previous.limits)
     if solution is None or ctx.has_events and (next_ordering(ctx, solution) or stale_mesh(ctx, solution)):
-        return None, None, None
+        return None, None, None, None
+    first = FirstGuess(ordering, dict(nights), [replace(start, warm=False)], scales, None, start.name)
     run.first_solve_s = solution.seconds
     history = [
         {
@@ -623,19 +640,19 @@ def _from_neighbour(ctx: RaceContext, transcription, neighbour, first: FirstGues
             "solve_time_s": solution.seconds,
         }
     ]
-    return solution, history, True
+    return solution, history, True, first
 
 
 def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=None) -> Plan:
     clock = _time.perf_counter()
     run = _Run()
-    first = first_guess(ctx, options, transcription, cruise)
     cache, structure = options.solvers, None
     best = None
     if cache is not None:
         structure = SolverCache.structure(ctx, transcription, RaceParameters.of(ctx.scenario, ctx.model).keys)
-        best, history, stable = _from_neighbour(ctx, transcription, cache.last_mesh(structure), first, run)
+        best, history, stable, first = _from_neighbour(ctx, transcription, cache, structure, run)
     if best is None:
+        first = first_guess(ctx, options, transcription, cruise)
         best, history, stable = search_orderings(ctx, options, transcription, first, run)
     if best is None:
         if first.tentative is not None:

@@ -36,9 +36,10 @@ POSITION_SCALE_M = 1.0e4
 @dataclass
 class NLPLayout:
     """What a built NLP fixed besides its mesh and the race: its scales, each phase's
-    clock offset and scale [s], each phase's spill zone, and the parameter values it was
-    built with.  The same NLP is laid again from its layout for other guesses, bounds and
-    parameter values, so that one built solver serves them.
+    clock offset and scale [s], each phase's spill zone, the parameter values it was
+    built with (None: the race's own) and the night tables' reach [m].  The same NLP is
+    laid again from its layout for other guesses, bounds and parameter values, so that
+    one built solver serves them.
     """
 
     scales: Scales
@@ -197,7 +198,8 @@ def build_race_nlp(
     p_values = parameters.built
     if layout is not None:
         scales = layout.scales
-        parameters.built = layout.built
+        if layout.built is not None:
+            parameters.built = layout.built
     ratio = float(parameters.capacity_ratio(p_values))
     efficiency = dict(zip(parameters.keys, parameters.built)).get("car.drive_efficiency")
     numbers = phase_numbers(

@@ -26,18 +26,8 @@ from ..solar import ConstantSolar
 CAR_KEYS = ("car.mass_kg", "car.effective_mass_ratio", "car.drag_area_m2", "car.lift_area_m2", "car.mu1", "car.mu2_s_per_m", "car.aux_power_w")
 EFFICIENCY_KEYS = ("car.drive_efficiency", "car.regen_efficiency")
 BATTERY_KEYS = ("battery.capacity_wh", "battery.initial_soc")
-#: The model number each car key sets.
-_MODEL_NUMBER = {
-    "car.mass_kg": "mass_kg",
-    "car.effective_mass_ratio": "effective_mass_ratio",
-    "car.drag_area_m2": "drag_area_m2",
-    "car.lift_area_m2": "lift_area_m2",
-    "car.mu1": "mu1",
-    "car.mu2_s_per_m": "mu2_s_per_m",
-    "car.aux_power_w": "aux_power_w",
-    "car.drive_efficiency": "drive_efficiency",
-    "car.regen_efficiency": "regen_efficiency",
-}
+#: The model number each car key sets (:data:`planner.problem.MODEL_NUMBERS`, named as the keys).
+_MODEL_NUMBER = {key: key.split(".")[1] for key in CAR_KEYS + EFFICIENCY_KEYS}
 
 
 def sun_keys(solar_model) -> tuple:
