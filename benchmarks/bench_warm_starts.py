@@ -68,37 +68,39 @@ def main(argv=None) -> int:
     parser.add_argument("--key", default="car.mass_kg", help="the dotted scenario key changed")
     parser.add_argument("--share", type=float, default=0.01, help="relative change of the key [-]")
     parser.add_argument("--mu-init", type=float, nargs="*", default=[], help="other IPOPT mu_init for the warm start")
+    parser.add_argument("--no-refine", action="store_true", help="every solve on its first mesh (the warm start alone)")
     args = parser.parse_args(argv)
+    extra = {"refine": False} if args.no_refine else {}
     race = _race(args.race)
     value = scenario_value(race.scenario, args.key)
     changed = race.with_changes({args.key: value * (1.0 + args.share)})
 
     def with_cache():
         cache = SolverCache()
-        seconds, summary = _timed(race, solvers=cache)
+        seconds, summary = _timed(race, solvers=cache, **extra)
         return cache, seconds, summary
 
     rows = []
     _, base_s, base = with_cache()
     rows.append(("base (cold, filling the cache)", base_s, base))
-    rows.append(("cold", *_timed(changed)))
+    rows.append(("cold", *_timed(changed, **extra)))
     saved_optimum, saved_options = SolverCache.optimum, dict(drive.WARM_START_IPOPT)
     try:
         SolverCache.optimum = lambda self, mesh: None
         cache, _, _ = with_cache()
-        rows.append(("reused solver", *_timed(changed, solvers=cache)))
+        rows.append(("reused solver", *_timed(changed, solvers=cache, **extra)))
         SolverCache.optimum = saved_optimum
         drive.WARM_START_IPOPT.clear()
         cache, _, _ = with_cache()
-        rows.append(("primal warm", *_timed(changed, solvers=cache)))
+        rows.append(("primal warm", *_timed(changed, solvers=cache, **extra)))
         for mu in [saved_options["ipopt.mu_init"]] + list(args.mu_init):
             drive.WARM_START_IPOPT.clear()
             drive.WARM_START_IPOPT.update(saved_options, **{"ipopt.mu_init": mu})
             cache, _, _ = with_cache()
-            rows.append((f"primal-dual warm, mu_init {mu:g}", *_timed(changed, solvers=cache)))
+            rows.append((f"primal-dual warm, mu_init {mu:g}", *_timed(changed, solvers=cache, **extra)))
             # a second case on the same cache: its warm solver is built already
             again = race.with_changes({args.key: value * (1.0 - args.share)})
-            rows.append(("  next case, same cache", *_timed(again, solvers=cache)))
+            rows.append(("  next case, same cache", *_timed(again, solvers=cache, **extra)))
     finally:
         SolverCache.optimum = saved_optimum
         drive.WARM_START_IPOPT.clear()

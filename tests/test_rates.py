@@ -182,3 +182,36 @@ def test_rates_command_prints_the_table(capsys, tmp_path):
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert float(rows["car.mass_kg"][1]) == pytest.approx(summary["exchange_rates"]["car.mass_kg"]["seconds_per_unit"], rel=1e-5)
     assert main(["rates", str(ROUTES / "flat_track.toml"), "--set", "car.mass_kg=-1"]) == 2
+
+
+def test_a_race_for_distance_has_its_rates_in_metres():
+    """A race for distance by a deadline (objective "distance"): the rates are of the
+    distance, in metres per unit (its objective is minus the distance over the route
+    length: a wrong sign or scale shows against the re-solves)."""
+    from required_keys import with_required_keys
+    from test_fixed_time import CAR, ONE_HOUR, START
+
+    def race(mass_kg):
+        return Race.from_dict(with_required_keys({
+            "route": {"builtin": "flat_track", "step_m": 500.0, "loop": True},
+            "car": dict(CAR, mass_kg=mass_kg),
+            "battery": {"capacity_wh": 300.0, "initial_soc": 1.0, "min_soc": 0.0, "final_soc": 0.0},
+            "solar": {"model": "constant", "power_w": 300.0},
+            "environment": {"air_density_kg_m3": 1.2},
+            "race": {"start": START, "end": ONE_HOUR, "objective": "distance", "initial_speed_kph": "free",
+                     "final_speed_kph": "initial"},
+        }))
+
+    mass = CAR["mass_kg"]
+    summaries = []
+    for m in (mass, mass * (1 + STEP_SHARE), mass * (1 - STEP_SHARE)):
+        summary = race(m).solve(refine=False).summary()
+        assert summary["resimulation"]["resimulation_time_error"] <= 1e-3
+        assert summary["resimulation"]["resimulation_energy_error"] <= 1e-3
+        summaries.append(summary)
+    rate = summaries[0]["exchange_rates"]["car.mass_kg"]
+    assert set(rate) == {"metres_per_unit", "metres_per_percent"}
+    slope = (summaries[1]["distance_m"] - summaries[2]["distance_m"]) / (2 * STEP_SHARE * mass)
+    print(f"distance per kg: rate {rate['metres_per_unit']:.6g} m, differences {slope:.6g} m")
+    assert slope < 0.0
+    assert rate["metres_per_unit"] == pytest.approx(slope, rel=RATE_TOLERANCE)
