@@ -485,7 +485,7 @@ class Route:
 # Loading files
 # --------------------------------------------------------------------------------------
 def load_route(path, smoothing_m: float | None = None, name: str | None = None) -> Route:
-    """Read a route from a CSV or GPX file (see :func:`_load_route`).
+    """Read a route from a CSV, GPX or KML file (see :func:`_load_route`).
 
     Every failure the checks do not name more precisely (numbers too large to resample or
     smooth, a cell beyond the CSV reader's limit) still ends in one sentence naming the
@@ -507,11 +507,13 @@ def _load_route(path, smoothing_m: float | None = None, name: str | None = None)
     headerless ``latitude,longitude,elevation`` and the ``;``-separated survey files).
     GPX files (by the ``.gpx`` extension or an XML start) are read with gpxpy: all
     track segments concatenated, or the route points (``<rte><rtept>``) if there is no
-    track; every point needs an ``<ele>``.
+    track; a point without ``<ele>`` is repaired at the track's ends only.  KML files (by
+    the ``.kml`` extension or a ``<kml`` root) are read with the standard library's XML
+    parser: a ``gx:Track``'s ``gx:coord`` points, else every ``LineString`` joined.
 
     Parameters
     ----------
-    path : the CSV or GPX file
+    path : the CSV, GPX or KML file
     smoothing_m : Gaussian elevation smoothing length [m]; None = the file's
         ``# planner: smoothing_m = VALUE`` comment if any, else
         :data:`DEFAULT_SMOOTHING_M`; 0 = no resampling and no smoothing
@@ -529,7 +531,9 @@ def _load_route(path, smoothing_m: float | None = None, name: str | None = None)
     path = Path(path)
     label = str(path)
     text = _read_text(path, label)
-    if _looks_like_gpx(path, text):
+    if _looks_like_kml(path, text):
+        profile = _read_kml(text, label)
+    elif _looks_like_gpx(path, text):
         profile = _read_gpx(text, label)
     else:
         profile = _read_csv(text, label)
@@ -707,6 +711,13 @@ def _text_lines(text: str) -> list[str]:
     ends a line at a form feed, U+2028 and other separators, which may sit inside a row)."""
     lines = re.split(r"\r\n|\r|\n", text)
     return lines[:-1] if lines and lines[-1] == "" else lines
+
+
+def _looks_like_kml(path: Path, text: str) -> bool:
+    if path.suffix.lower() == ".kml":
+        return True
+    head = text.lstrip()[:1000].lower()
+    return "<kml" in head
 
 
 def _looks_like_gpx(path: Path, text: str) -> bool:
@@ -914,8 +925,69 @@ def _read_gpx(text: str, label: str) -> _RawProfile:
                        where=where, report=report)
 
 
-def _repaired_elevation(elevation, missing, latitude, longitude, label, where, kind, report) -> np.ndarray:
-    """Elevations of the first (or last) points without ``<ele>``, filled in and reported.
+# ---- KML -----------------------------------------------------------------------------
+def _kml_points(root) -> tuple[list[tuple[float, ...]], str]:
+    """The points of a KML document's tracks: ``gx:Track``'s ``gx:coord`` (lon lat alt)
+    if it has any, else every ``LineString``'s ``coordinates`` (lon,lat[,alt] tuples),
+    in document order; and what was read."""
+    local = lambda element: element.tag.rsplit("}", 1)[-1]
+    coords = [element.text or "" for element in root.iter() if local(element) == "coord"]
+    if coords:
+        return [tuple(text.split()) for text in coords], f"{len(coords)} gx:coord point(s) of gx:Track"
+    strings = [element for element in root.iter() if local(element) == "LineString"]
+    points = []
+    for string in strings:
+        for child in string:
+            if local(child) == "coordinates":
+                points.extend(tuple(item.split(",")) for item in (child.text or "").split())
+    return points, f"{len(strings)} LineString(s) joined"
+
+
+def _read_kml(text: str, label: str) -> _RawProfile:
+    """A KML track (Google Earth's ``LineString`` or ``gx:Track``) as a route profile.
+
+    Positions are WGS84 longitude, latitude and altitude [m] (KML's order).  Points
+    without an altitude are repaired as a GPX's first points without ``<ele>`` are; a
+    track whose altitudes are all 0 (KML's ``clampToGround``) is read as level at 0 m,
+    and the import report says so.
+    """
+    import xml.etree.ElementTree as ElementTree
+
+    try:
+        root = ElementTree.fromstring(text)
+    except ElementTree.ParseError as error:
+        raise InputError(f"{label}: is not a readable KML file ({error}).") from None
+    points, what = _kml_points(root)
+    kind = "KML point"
+    if len(points) < 2:
+        raise InputError(f"{label}: a route needs at least 2 LineString or gx:Track points, found {len(points)}.")
+    where = [f"{kind} {i}" for i in range(1, len(points) + 1)]
+    values = np.full((len(points), 3), np.nan)
+    for index, point in enumerate(points):
+        if len(point) not in (2, 3):
+            raise InputError(f"{label} {where[index]}: '{' '.join(point)}' is not longitude, latitude[, altitude].")
+        for column, (name, cell) in enumerate(zip(("longitude", "latitude", "altitude"), point)):
+            try:
+                values[index, column] = float(cell)
+            except ValueError:
+                raise InputError(f"{label} {where[index]}: {name} '{cell}' is not a number.") from None
+            if not math.isfinite(values[index, column]):
+                raise InputError(f"{label} {where[index]}: {name} '{cell}' is not a finite number.")
+    longitude, latitude, elevation = values.T
+    _require_coordinate_ranges(latitude, longitude, label, where)
+    report = [f"Read {len(points)} points from {label} ({what})."]
+    missing = np.isnan(elevation)
+    if missing.any():
+        elevation = _repaired_elevation(elevation, missing, latitude, longitude, label, where, kind, report, "altitude")
+    if np.all(elevation == 0.0):
+        report.append("Every altitude is 0 m (KML's clampToGround): the route is read as level at 0 m.")
+    _require_elevation_range(elevation, label, where)
+    return _RawProfile(label=label, elevation=elevation, latitude=latitude, longitude=longitude,
+                       where=where, report=report)
+
+
+def _repaired_elevation(elevation, missing, latitude, longitude, label, where, kind, report, field="<ele> elevation") -> np.ndarray:
+    """Elevations of the first (or last) points without ``<ele>`` (a KML's altitude: ``field``), filled in and reported.
 
     A track whose first points have no elevation (a public ASC 2026 track starts so) is
     not refused: those points take the first elevation given, the last points without one
@@ -927,11 +999,11 @@ def _repaired_elevation(elevation, missing, latitude, longitude, label, where, k
     known = np.flatnonzero(~missing)
     if known.size < 2:
         raise InputError(
-            f"{label}: only {known.size} of {missing.size} {kind}s have an <ele> elevation; at least 2 are needed."
+            f"{label}: only {known.size} of {missing.size} {kind}s have an {field}; at least 2 are needed."
         )
     inner = np.flatnonzero(missing[known[0]:known[-1] + 1])
     if inner.size:
-        raise InputError(f"{label} {where[known[0] + inner[0]]}: has no <ele> elevation.")
+        raise InputError(f"{label} {where[known[0] + inner[0]]}: has no {field}.")
     along = cumulative_geodesic_distance(latitude, longitude)
     filled = elevation.copy()
     filled[: known[0]] = elevation[known[0]]
@@ -942,7 +1014,7 @@ def _repaired_elevation(elevation, missing, latitude, longitude, label, where, k
     ):
         if count:
             report.append(
-                f"Repaired the {which} {count} {kind}(s), which have no <ele> elevation, over "
+                f"Repaired the {which} {count} {kind}(s), which have no {field}, over "
                 f"{stretch_m / 1000.0:.3f} km: held at the {which} elevation given, {value:g} m."
             )
     return filled

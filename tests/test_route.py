@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import math
+import re
 import time
 from pathlib import Path
 
@@ -547,3 +548,59 @@ def test_shared_2023_survey_duplicate_is_reported():
     path = _shared("wsc2023_baseroute_lat_lon_elev.csv")
     report = " ".join(load_route(path).import_report)
     assert "no header" in report and "Dropped 1 duplicate" in report
+
+
+# ---- KML ------------------------------------------------------------------------------
+KML_TRACK = [(131.0 + 0.001 * i, -12.0 - 0.002 * i, 100.0 + 3.0 * np.sin(i / 5.0)) for i in range(40)]
+
+
+def kml_document(body: str) -> str:
+    return ('<?xml version="1.0" encoding="UTF-8"?>\n<kml xmlns="http://www.opengis.net/kml/2.2" '
+            'xmlns:gx="http://www.google.com/kml/ext/2.2"><Document><Placemark>' + body + "</Placemark></Document></kml>")
+
+
+@pytest.mark.parametrize("form", ["LineString", "gx:Track"])
+def test_a_kml_track_reads_as_the_same_points_in_gpx(tmp_path, form):
+    # catches: KML's longitude-latitude order read as GPX's latitude-longitude (the route
+    # would be somewhere else and of another length), altitudes dropped, points lost
+    if form == "LineString":
+        body = "<LineString><coordinates>" + " ".join(f"{lo},{la},{el}" for lo, la, el in KML_TRACK) + "</coordinates></LineString>"
+    else:
+        body = "<gx:Track>" + "".join(f"<gx:coord>{lo} {la} {el}</gx:coord>" for lo, la, el in KML_TRACK) + "</gx:Track>"
+    kml = write(tmp_path, "track.kml", kml_document(body))
+    gpx = gpxpy.gpx.GPX()
+    track = gpxpy.gpx.GPXTrack()
+    gpx.tracks.append(track)
+    segment = gpxpy.gpx.GPXTrackSegment()
+    track.segments.append(segment)
+    segment.points.extend(gpxpy.gpx.GPXTrackPoint(la, lo, elevation=el) for lo, la, el in KML_TRACK)
+    reference = load_route(write(tmp_path, "track.gpx", gpx.to_xml()), smoothing_m=0.0)
+    route = load_route(kml, smoothing_m=0.0)
+    assert route.length_m == pytest.approx(reference.length_m, rel=1e-12)
+    assert np.allclose(route.elevation_m, reference.elevation_m) and np.allclose(route.latitude_deg, reference.latitude_deg)
+    assert route.length_m == pytest.approx(
+        sum(pyproj.Geod(ellps="WGS84").inv(a[0], a[1], b[0], b[1])[2] for a, b in zip(KML_TRACK[:-1], KML_TRACK[1:])), rel=1e-9)
+
+
+@pytest.mark.parametrize("body, expected", [
+    ("<LineString><coordinates>131,-12,5</coordinates></LineString>", r"at least 2 LineString or gx:Track points, found 1"),
+    ("<LineString><coordinates>131,-12,5 131.1,x,5</coordinates></LineString>", r"KML point 2: latitude 'x' is not a number"),
+    ("<LineString><coordinates>131,-12,5 131.1</coordinates></LineString>", r"KML point 2: '131.1' is not longitude, latitude"),
+    ("<LineString><coordinates>131,-12 131.1,-12.1,5 131.2,-12.2,6 131.3,-12.3</coordinates></LineString>", None),
+], ids=["one point", "not a number", "one value", "ends without altitude"])
+def test_kml_faults_are_one_sentence_and_missing_end_altitudes_are_repaired(tmp_path, body, expected):
+    path = write(tmp_path, "bad.kml", kml_document(body))
+    if expected is None:
+        route = load_route(path, smoothing_m=0.0)
+        assert route.elevation_m[0] == 5.0 and route.elevation_m[-1] == 6.0
+        assert any("Repaired the first 1 KML point(s), which have no altitude" in line for line in route.import_report)
+        return
+    with pytest.raises(InputError) as caught:
+        load_route(path)
+    assert re.search(expected, str(caught.value)) and str(path) in str(caught.value), str(caught.value)
+
+
+def test_a_broken_kml_file_is_one_sentence(tmp_path):
+    path = write(tmp_path, "broken.kml", "<kml><Document><Placemark>")
+    with pytest.raises(InputError, match=r"is not a readable KML file"):
+        load_route(path)
