@@ -192,7 +192,9 @@ def _call_symbolic(function: ca.Function, distance_m, time_s):
             rows.append(ca.reshape(value, 1, count))
         else:
             raise ValueError(f"cannot broadcast shapes {distance.shape} and {time.shape}")
-    return ca.reshape(function(ca.vertcat(*rows)), shape[0], shape[1])
+    # one mapped call node rather than one call per point: a smaller graph, built faster
+    mapped = function.map(count) if count > 1 else function
+    return ca.reshape(mapped(ca.vertcat(*rows)), shape[0], shape[1])
 
 
 # --------------------------------------------------------------------------------------

@@ -32,6 +32,7 @@ import numpy as np
 from ..errors import InfeasibleError, SolverFailure
 from ..plan import J_PER_WH, Plan
 from . import check as checks
+from . import compiled
 from .guesses import (
     Start,
     check_climbable,
@@ -446,6 +447,7 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
 
 def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=None) -> Plan:
     clock = _time.perf_counter()
+    since = compiled.marker()
     run = _Run()
     first = first_guess(ctx, options, transcription, cruise)
     best, history, stable = search_orderings(ctx, options, transcription, first, run)
@@ -476,6 +478,7 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
             "solver_status": solution.status,
             "resimulation": checks.report(plans, check),
             "objective": ctx.scenario.race.objective,
+            "evaluation": compiled.evaluation(since),
         }
     )
     if ctx.end_s is not None:

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..guess import interval_controls, node_controls
 from ..problem import VehicleModel
+from .compiled import compiled
 from .program import Program, Scales
 
 #: The friction brakes' work is priced as if it were that force times the drive force [N]:
@@ -199,7 +200,7 @@ class Trapezoidal(Transcription):
         states_a = ca.vertcat(_row(v[:-1]), _row(energy[:-1]), _row(clock[:-1]))
         states_b = ca.vertcat(_row(v[1:]), _row(energy[1:]), _row(clock[1:]))
         controls = ca.vertcat(_row(drive), _row(regen), _row(brake))
-        interval = trapezoidal_interval(model, scales, route.with_heading)
+        interval = compiled(trapezoidal_interval(model, scales, route.with_heading), uses=n - 1)
         outputs = interval.map(n - 1, MAP_PARALLELIZATION, MAP_THREADS)(
             states_a, states_b, controls, route_a, route_b, environment[:, :-1], environment[:, 1:], route.interval_grade
         )
@@ -288,7 +289,7 @@ class HermiteSimpson(Transcription):
             arguments = [a[:, :-1] for a in arguments]
         count = arguments[0].shape[1]
         if count > 0:
-            regular = hermite_simpson_interval(model, scales, route.with_heading, at_rest=False)
+            regular = compiled(hermite_simpson_interval(model, scales, route.with_heading, at_rest=False), uses=count)
             pieces.append(regular.map(count, MAP_PARALLELIZATION, MAP_THREADS)(*arguments))
         if tail is not None:
             pieces.append(tail)

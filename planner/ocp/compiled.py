@@ -1,0 +1,251 @@
+"""Interval functions compiled to C once per machine, CasADi's interpreter as the fallback.
+
+:func:`compiled` takes a CasADi ``SX`` function and returns the same function with CasADi's
+just-in-time compilation switched on.  CasADi then generates C for the function and for
+every derivative it makes of it while building the NLP's derivatives for IPOPT (the
+forward sweeps of the constraint Jacobian, the reverse sweep of the gradient, the
+forward-over-reverse sweeps of the Hessian of the Lagrangian), each as one C function, and
+calls the compiled code wherever the interpreter would have run.  The wrapper does not look
+at the function's inputs or outputs: any ``SX`` function is compiled the same way.
+
+The compiler is called through a small shell script that keeps every shared library it
+builds in a cache folder, named by the CRC and the size of the generated source and checked
+against a stored copy of that source byte for byte.  The generated source is the function's
+structure (and, while the car's numbers are constants in it, those numbers): the same model
+is compiled once, and every later build of it, in this process or another, loads the
+library.  Cache entries are written to a temporary name and renamed, so that processes
+planning at the same time share the folder safely.
+
+Environment variables:
+
+``SOLAR_PLANNER_COMPILED``
+    unset or ``auto``: a function is compiled where each evaluation of the NLP calls it
+    :data:`MIN_USES` times or more (a compile costs about a second once per model, and the
+    loading of a cached library a few hundredths of a second per process: below that
+    the interpreter is as fast); ``1``, ``true``, ``yes``, ``on`` or ``always``: every
+    function; ``0``, ``false``, ``no`` or ``off``: none, CasADi's interpreter throughout.
+``SOLAR_PLANNER_CACHE``
+    the cache folder; default ``$XDG_CACHE_HOME/solar-planner`` (``~/.cache/solar-planner``).
+``SOLAR_PLANNER_CC``
+    the C compiler; default the first of ``cc``, ``gcc``, ``clang`` on the ``PATH``.
+
+Without a compiler, a POSIX shell, CasADi 3.8 or later (its JIT's ``directory`` option),
+or when a compile fails, the functions are left to the interpreter and one line on standard
+error says why.  The compiler's flags (``-O1``) are measured: ``-O2`` and ``-O3`` took 2
+and 4 times as long to compile the largest Hessian kernel and ran it no faster.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+
+#: Environment variable that chooses when to compile (module docstring).
+MODE_VARIABLE = "SOLAR_PLANNER_COMPILED"
+#: Its values that turn compilation off, and those that compile every function.
+OFF, ALWAYS = ("0", "false", "no", "off"), ("1", "true", "yes", "on", "always")
+#: Calls per NLP evaluation from which a function is compiled by default [-].
+MIN_USES = 1000
+#: Environment variable naming the cache folder.
+CACHE_VARIABLE = "SOLAR_PLANNER_CACHE"
+#: Environment variable naming the C compiler.
+COMPILER_VARIABLE = "SOLAR_PLANNER_CC"
+#: Compilers tried, in order, when none is named.
+COMPILERS = ("cc", "gcc", "clang")
+#: Flags of every compile.
+FLAGS = "-O1 -fPIC -shared"
+#: Compiled functions kept in memory [-].
+MEMORY = 64
+#: Oldest CasADi whose JIT writes its files into a given folder.
+MIN_CASADI = (3, 8)
+
+#: The caching compiler: ``sh SCRIPT CACHE COMPILE SOURCE OBJECT`` leaves a shared library
+#: of SOURCE at OBJECT, copied from CACHE when the same source was compiled before.
+SCRIPT = r"""#!/bin/sh
+set -e
+cache=$1; compile=$2; source=$3; object=$4
+set -- $(cksum < "$source")
+entry="$cache/$1-$2"
+if [ -f "$entry.so" ] && cmp -s "$source" "$entry.c"; then
+    cp "$entry.so" "$object"
+    exit 0
+fi
+if ! $compile "$source" -o "$object" > "$cache/failure.log" 2>&1; then
+    exit 1
+fi
+cp "$object" "$entry.so.$$" && mv -f "$entry.so.$$" "$entry.so"
+cp "$source" "$entry.c.$$" && mv -f "$entry.c.$$" "$entry.c"
+"""
+
+
+class _State:
+    """What this process has seen: why compiling failed (None while it works), whether
+    that was said, the compiled functions, and how many functions were (not) compiled."""
+
+    failure: str | None = None
+    told = False
+    #: compiled functions by the digest of their serialized form: a function built again
+    #: (the next mesh, the next case) is the same object, with the derivatives made already
+    made: dict = {}
+    counts = {"compiled": 0, "interpreted": 0}
+
+
+def cache_folder() -> Path:
+    """The folder of compiled libraries (``SOLAR_PLANNER_CACHE`` or the user's cache)."""
+    named = os.environ.get(CACHE_VARIABLE)
+    if named:
+        return Path(named).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "solar-planner"
+
+
+def _compiler() -> str | None:
+    named = os.environ.get(COMPILER_VARIABLE)
+    if named:
+        return named
+    return next((name for name in COMPILERS if shutil.which(name)), None)
+
+
+def _casadi_version() -> tuple:
+    return tuple(int(part) for part in ca.__version__.split(".")[:2] if part.isdigit())
+
+
+def _quote(text) -> str:
+    return "'" + str(text).replace("'", "'\\''") + "'"
+
+
+@lru_cache(maxsize=8)
+def _jit_options(cache: str, compiler: str) -> tuple[dict, Path]:
+    """CasADi's JIT options that compile through the caching script, and its folder."""
+    compile_command = f"{compiler} {FLAGS}"
+    key = hashlib.sha256("\0".join((SCRIPT, compile_command, ca.__version__)).encode()).hexdigest()[:16]
+    folder = Path(cache) / key
+    work = folder / "work"
+    work.mkdir(parents=True, exist_ok=True)
+    script = folder / "compile.sh"
+    if not script.is_file() or script.read_text() != SCRIPT:
+        temporary = folder / f"compile.sh.{os.getpid()}"
+        temporary.write_text(SCRIPT)
+        temporary.replace(script)
+    options = {
+        "jit": True,
+        "compiler": "shell",
+        "jit_name": "interval",
+        "jit_temp_suffix": True,
+        "jit_options": {
+            "directory": str(work) + os.sep,
+            # the whole command is the script; CasADi appends the source and the object
+            "compiler": f"sh {_quote(script)} {_quote(folder)} {_quote(compile_command)}",
+            "compiler_setup": "",
+            "compiler_output_flag": "",
+            # the script leaves a shared library already: linking is a copy
+            "linker": "cp",
+            "linker_setup": "",
+            "linker_output_flag": "",
+        },
+    }
+    return options, folder
+
+
+def _mode() -> str:
+    value = os.environ.get(MODE_VARIABLE, "").strip().lower()
+    return "off" if value in OFF else "always" if value in ALWAYS else "auto"
+
+
+def _why_not() -> str | None:
+    """Why this process cannot compile, or None."""
+    if _State.failure is not None:
+        return _State.failure
+    if os.name != "posix" or not all(shutil.which(tool) for tool in ("sh", "cksum", "cmp", "cp")):
+        return "compiled evaluation needs a POSIX shell"
+    if _casadi_version() < MIN_CASADI:
+        return f"compiled evaluation needs CasADi {MIN_CASADI[0]}.{MIN_CASADI[1]} or later (found {ca.__version__})"
+    if _compiler() is None:
+        return f"no C compiler found ({', '.join(COMPILERS)}; or name one in {COMPILER_VARIABLE})"
+    if any(character.isspace() for character in str(cache_folder())):
+        # CasADi passes the files' paths to the shell unquoted
+        return f"the cache folder {cache_folder()} has a space in its path (name another in {CACHE_VARIABLE})"
+    return None
+
+
+def _tell(reason: str) -> None:
+    """One line on standard error, once per process."""
+    if not _State.told:
+        _State.told = True
+        print(f"planner: {reason}; the NLP's functions are evaluated by CasADi's interpreter (slower).", file=sys.stderr)
+
+
+def _interpreted(function: ca.Function) -> ca.Function:
+    _State.counts["interpreted"] += 1
+    return function
+
+
+def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
+    """``function`` (an SX function) compiled with every derivative CasADi makes of it, or
+    ``function`` itself where it is not worth it or this process cannot compile (module
+    docstring).
+
+    Parameters
+    ----------
+    function : any CasADi SX function
+    uses : how many times one evaluation of the NLP calls it (the intervals it is mapped
+        over) [-]
+    """
+    mode = _mode()
+    if mode == "off" or (mode == "auto" and uses < MIN_USES):
+        return _interpreted(function)
+    reason = _why_not()
+    if reason is not None:
+        _tell(reason)
+        return _interpreted(function)
+    folder = cache_folder()
+    digest = hashlib.sha256(f"{folder}\0{_compiler()}\0{function.serialize()}".encode()).hexdigest()
+    made = _State.made.get(digest)
+    if made is None:
+        try:
+            options, folder = _jit_options(str(folder), _compiler())
+            symbols = function.sx_in()
+            made = ca.Function(
+                function.name(), symbols, function.call(symbols), function.name_in(), function.name_out(), options
+            )
+        except (OSError, RuntimeError) as error:
+            if "Compilation failed" in str(error):
+                _State.failure = f"the C compiler failed (its messages: {folder / 'failure.log'})"
+            else:
+                _State.failure = f"compiling failed ({type(error).__name__}: {str(error).splitlines()[0]})"
+            _tell(_State.failure)
+            return _interpreted(function)
+        if len(_State.made) >= MEMORY:
+            _State.made.pop(next(iter(_State.made)))
+        _State.made[digest] = made
+    _State.counts["compiled"] += 1
+    return made
+
+
+def marker() -> tuple[int, int]:
+    """The counts of compiled and interpreted functions so far, for :func:`evaluation`."""
+    return _State.counts["compiled"], _State.counts["interpreted"]
+
+
+def evaluation(since: tuple[int, int] = (0, 0)) -> str:
+    """How the functions made since ``since`` (a :func:`marker`) are evaluated:
+    ``"compiled"``, ``"interpreted"`` or ``"partly compiled"``."""
+    fast, slow = (now - then for now, then in zip(marker(), since))
+    if fast and slow:
+        return "partly compiled"
+    return "compiled" if fast else "interpreted"
+
+
+def reset() -> None:
+    """Forget a failed compile, the message about it, the compiled functions and the counts
+    (for tests that change the environment)."""
+    _State.failure = None
+    _State.told = False
+    _State.made.clear()
+    _State.counts.update(compiled=0, interpreted=0)

@@ -1,0 +1,188 @@
+"""The compiled interval functions (:mod:`planner.ocp.compiled`) against CasADi's interpreter.
+
+Every test points the cache at its own temporary folder (``SOLAR_PLANNER_CACHE``), so no
+test sees another's libraries.  The compiler is named through ``SOLAR_PLANNER_CC`` as a
+small script that logs each call and then runs the machine's compiler: whether a build
+compiled anything is read from that log, not from the cache's own bookkeeping.  No test
+times anything; a machine without a C compiler skips the tests that need one.
+"""
+
+from __future__ import annotations
+
+import shutil
+import stat
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from helpers import assert_consistent
+from planner.ocp import compiled as compiled_module
+from planner.ocp.compiled import compiled, evaluation
+from planner.scenario import load_scenario
+from planner.solver import SolveOptions, load_route_for, solve
+
+ROUTES_DIR = Path(__file__).resolve().parents[1] / "routes"
+REAL_COMPILER = next((shutil.which(name) for name in compiled_module.COMPILERS if shutil.which(name)), None)
+needs_compiler = pytest.mark.skipif(REAL_COMPILER is None, reason="no C compiler on this machine")
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """A fresh cache folder and a compiler that logs its calls to ``calls.log``."""
+    log = tmp_path / "calls.log"
+    logging_compiler = tmp_path / "logging-cc"
+    logging_compiler.write_text(f'#!/bin/sh\necho "$@" >> "{log}"\nexec "{REAL_COMPILER}" "$@"\n')
+    logging_compiler.chmod(logging_compiler.stat().st_mode | stat.S_IXUSR)
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("SOLAR_PLANNER_CACHE", str(folder))
+    monkeypatch.setenv("SOLAR_PLANNER_CC", str(logging_compiler))
+    monkeypatch.setenv("SOLAR_PLANNER_COMPILED", "always")  # the test cases are small
+    compiled_module.reset()
+    yield folder, log
+    compiled_module.reset()
+
+
+def _calls(log: Path) -> int:
+    return len(log.read_text().splitlines()) if log.exists() else 0
+
+
+def _libraries(folder: Path) -> int:
+    return len(list(folder.glob("*/*.so")))
+
+
+def _small_function() -> ca.Function:
+    """Inputs of several shapes, one a parameter vector: the wrapper must not care."""
+    x, y, p = ca.SX.sym("x", 3), ca.SX.sym("y", 2, 2), ca.SX.sym("parameters", 4)
+    first = ca.sin(x[0] * p[0]) * y[0, 1] + ca.exp(p[1] * x[1]) / (1.0 + x[2] ** 2) + p[3] * ca.sqrt(1.0 + y[1, 0] ** 2)
+    second = ca.vertcat(x[0] * x[1] * p[2], ca.log(1.0 + y[0, 0] ** 2) + x[2] * y[1, 1])
+    return ca.Function("small", [x, y, p], [first, second], ["x", "y", "parameters"], ["first", "second"])
+
+
+def _derivatives(function: ca.Function, point) -> tuple:
+    """Value, Jacobian and Hessian of a weighted sum of the outputs at ``point``, through an
+    MX graph that calls ``function`` (as the NLP does: its derivatives come from AD over the call)."""
+    inputs = [ca.MX.sym(function.name_in(i), function.sparsity_in(i)) for i in range(function.n_in())]
+    outputs = function(*inputs)
+    flat = ca.vertcat(*(ca.vec(value) for value in inputs))
+    weighted = 0.7 * outputs[0] - 1.3 * outputs[1][0] + 0.4 * outputs[1][1]
+    hessian, gradient = ca.hessian(weighted, flat)
+    evaluate = ca.Function("derivatives", inputs, [ca.vertcat(*(ca.vec(o) for o in outputs)), ca.jacobian(ca.vertcat(*outputs), flat), hessian, gradient])
+    return tuple(np.asarray(value) for value in evaluate(*point))
+
+
+@needs_compiler
+def test_a_compiled_function_and_its_derivatives_equal_the_interpreted(cache):
+    """The compiled function, its Jacobian (forward sweeps) and the Hessian of a weighted
+    sum of its outputs (forward over reverse) equal the interpreter's to rounding, and the
+    derivatives are compiled too (new libraries appear as they are made).
+
+    Catches: inputs or outputs rebuilt in the wrong order, a function that is not
+    compiled at all (no library), derivatives left to the interpreter (no new library when
+    they are made), a compiled function that computes something else."""
+    folder, log = cache
+    function = _small_function()
+    fast = compiled(function)
+    assert fast is not function and evaluation() == "compiled"
+    assert _libraries(folder) == 1
+    point = [np.array([0.3, -0.8, 1.7]), np.array([[0.5, -1.1], [2.0, 0.25]]), np.array([1.4, 0.6, -0.9, 2.2])]
+    reference = _derivatives(function, point)
+    measured = _derivatives(fast, point)
+    for want, got in zip(reference, measured):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert _libraries(folder) > 2, "the derivative functions were compiled as well"
+
+
+@needs_compiler
+def test_compiled_and_interpreted_plans_agree_and_the_cache_is_reused(cache, monkeypatch):
+    """The flat track solved compiled, interpreted, and compiled again from the cache.
+
+    Each plan passes the independent forward re-simulation and the car's limits; the
+    compiled plan's arrival and profile equal the interpreted one's (1e-9 relative, 1e-7
+    m/s), ``summary.json``'s ``evaluation`` says which path ran, and the second compiled
+    build, in a fresh in-memory state, calls the compiler not once.
+
+    Catches: compiled code that differs from the interpreter (a different plan), a cache
+    that misses on the same model (the compiler called again), a summary that names the
+    wrong path."""
+    folder, log = cache
+    scenario = load_scenario(ROUTES_DIR / "flat_track.toml")
+    route = load_route_for(scenario)
+    options = SolveOptions(quiet=True, global_guess=False)
+
+    fast = solve(scenario, route, options)
+    assert fast.summary()["evaluation"] == "compiled"
+    first_calls = _calls(log)
+    assert first_calls > 0 and _libraries(folder) >= first_calls
+    assert_consistent(fast, scenario, route)
+
+    monkeypatch.setenv("SOLAR_PLANNER_COMPILED", "0")
+    slow = solve(scenario, route, options)
+    assert slow.summary()["evaluation"] == "interpreted"
+    assert_consistent(slow, scenario, route)
+    assert fast.total_time_s == pytest.approx(slow.total_time_s, rel=1e-9)
+    np.testing.assert_allclose(fast.speed_mps, slow.speed_mps, rtol=0.0, atol=1e-7)
+    np.testing.assert_allclose(fast.energy_j, slow.energy_j, rtol=1e-9, atol=1e-3)
+
+    monkeypatch.setenv("SOLAR_PLANNER_COMPILED", "always")
+    compiled_module.reset()  # as a new process would start: nothing compiled in memory
+    again = solve(scenario, route, options)
+    assert again.summary()["evaluation"] == "compiled"
+    assert _calls(log) == first_calls, "the second build loaded every library from the cache"
+    assert again.total_time_s == fast.total_time_s
+    assert_consistent(again, scenario, route)
+
+
+def test_a_failing_compiler_falls_back_to_the_interpreter_and_says_so_once(cache, monkeypatch, capfd):
+    """A compiler that cannot run: the plan is made by the interpreter, ``evaluation`` says
+    ``"interpreted"``, and standard error has one line about it over two solves, with no
+    traceback.  Catches: a compile failure that stops the solve, a message per function
+    or per solve, a summary that claims compiled code ran."""
+    monkeypatch.setenv("SOLAR_PLANNER_CC", str(cache[0].parent / "no-such-compiler"))
+    scenario = load_scenario(ROUTES_DIR / "flat_track.toml")
+    route = load_route_for(scenario)
+    options = SolveOptions(quiet=True, global_guess=False)
+    plans = [solve(scenario, route, options) for _ in range(2)]
+    error = capfd.readouterr().err
+    assert [plan.summary()["evaluation"] for plan in plans] == ["interpreted", "interpreted"]
+    lines = [line for line in error.splitlines() if line.startswith("planner:")]
+    assert len(lines) == 1 and "C compiler failed" in lines[0] and "interpreter" in lines[0]
+    assert "Traceback" not in error
+    assert_consistent(plans[0], scenario, route)
+
+
+def test_no_compiler_found_leaves_the_function_alone(cache, monkeypatch, capfd):
+    """No compiler on the PATH (and none named): the function comes back unchanged, one
+    line says why.  Catches: a wrapper that fails without a compiler instead of falling back."""
+    monkeypatch.delenv("SOLAR_PLANNER_CC")
+    monkeypatch.setattr(compiled_module, "COMPILERS", ("no-such-compiler-anywhere",))
+    function = _small_function()
+    assert compiled(function) is function and compiled(function) is function
+    assert evaluation() == "interpreted"
+    lines = [line for line in capfd.readouterr().err.splitlines() if line.startswith("planner:")]
+    assert len(lines) == 1 and "no C compiler found" in lines[0]
+
+
+def test_turned_off_by_the_environment(cache, monkeypatch, capfd):
+    """``SOLAR_PLANNER_COMPILED=0``: nothing compiled, nothing said.  Catches: the switch ignored."""
+    monkeypatch.setenv("SOLAR_PLANNER_COMPILED", "0")
+    function = _small_function()
+    assert compiled(function) is function and evaluation() == "interpreted"
+    assert _calls(cache[1]) == 0 and "planner:" not in capfd.readouterr().err
+
+
+@needs_compiler
+def test_by_default_only_functions_called_often_are_compiled(cache, monkeypatch):
+    """Unset ``SOLAR_PLANNER_COMPILED``: a function mapped over fewer than ``MIN_USES``
+    intervals stays interpreted (and compiles nothing), one mapped over more is compiled;
+    ``evaluation`` counts them.  Catches: a cold compile paid on every small race, or a
+    large one left to the interpreter, or a summary that misreports a mix."""
+    monkeypatch.delenv("SOLAR_PLANNER_COMPILED")
+    folder, log = cache
+    start = compiled_module.marker()
+    function = _small_function()
+    assert compiled(function, uses=compiled_module.MIN_USES - 1) is function
+    assert _calls(log) == 0 and compiled_module.evaluation(start) == "interpreted"
+    assert compiled(function, uses=compiled_module.MIN_USES) is not function
+    assert _calls(log) == 1 and compiled_module.evaluation(start) == "partly compiled"
