@@ -15,154 +15,38 @@ The race: one driving stretch (no driving window, no control stops) from
 Challenger-class car (300 kg, c_D A_D 0.1 m^2, 5 kW motor, the planner's defaults
 otherwise), a 5 kWh battery from full to empty, a standing start and a free finish.
 
-The wall time is split into phases by timing the planner's own steps as ``solve`` calls
-them (the core's functions, looked up where the driver calls them, and ``casadi.nlpsol``
-are wrapped for the run; no planner file is changed).  Nested calls count for the
-innermost phase only:
-
-route load
-    ``planner.route.load_route`` (read, clean, resample, smooth, headings)
-solar model
-    ``planner.api.models_for``: the clear-sky grid (pvlib) and its splines
-guess
-    the first guesses (cruise-speed search, the dynamic-programming guess where it
-    applies) and each start's phase guesses (``first_guess``, ``guess_phases``)
-NLP build
-    ``build_race_nlp`` (the CasADi expression graph) and ``casadi.nlpsol`` (the solver)
-IPOPT
-    the solver calls; their iterations, and the share IPOPT reports for evaluating the
-    NLP functions (``t_wall_nlp_*``)
-verification
-    the re-simulation of every phase after every round (``check_race``)
-plan and mesh
-    ``phase_plans``, ``phases_of``, ``refined_phases``, ``assemble``
-other
-    the rest of ``solve`` (scales, bookkeeping)
+The wall time is split into phases by :mod:`breakdown` (the planner's steps, IPOPT's
+function evaluations, its linear solver and the rest of it), with the import of the
+package and the whole process's wall time.  ``--evaluation`` chooses how the NLP's
+interval functions are evaluated (``SOLAR_PLANNER_COMPILED``: ``auto``, ``always`` or
+``off``); ``--cold`` starts from an empty cache of compiled functions and reports the
+compiles' own wall time.
 """
 
 from __future__ import annotations
 
-import argparse
-import functools
-import sys
 import time
-from pathlib import Path
 
-import casadi
+_START = time.perf_counter()
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import planner  # noqa: E402
-from planner import api as _api  # noqa: E402  (instrumented, not called)
-from planner.ocp import drive as _drive  # noqa: E402  (instrumented, not called)
 from planner.route import load_route  # noqa: E402
+
+IMPORT_S = time.perf_counter() - _START
+
+import breakdown  # noqa: E402
+
 #: The survey, located as the tests locate it (the repository is a sibling of shared/).
 SURVEY = Path(__file__).resolve().parents[2] / "shared" / "routes" / "wsc2023_baseroute_lat_lon_elev.csv"
-#: Target of the whole run [s].
-TARGET_S = 10.0
-
-#: (module, name) of each timed step, as the module that calls it sees it, and its phase.
-PHASE_OF = {
-    (_api, "models_for"): "solar model",
-    (_drive, "first_guess"): "guess",
-    (_drive, "guess_phases"): "guess",
-    (_drive, "build_race_nlp"): "NLP build",
-    (_drive, "phase_plans"): "plan and mesh",
-    (_drive, "phases_of"): "plan and mesh",
-    (_drive, "refined_phases"): "plan and mesh",
-    (_drive, "assemble"): "plan and mesh",
-    (_drive.checks, "check_race"): "verification",
-}
-PHASES = ("route load", "solar model", "guess", "NLP build", "IPOPT", "verification", "plan and mesh", "other")
-
-
-def _now() -> tuple[float, float]:
-    """(wall clock, CPU time of this process) [s]."""
-    return time.perf_counter(), time.process_time()
-
-
-class PhaseClock:
-    """Exclusive wall and CPU time per phase: a nested call's time counts for its own phase only.
-
-    CPU time is shown too because on a busy machine the wall time overstates the work.
-    """
-
-    def __init__(self):
-        self.seconds = dict.fromkeys(PHASES, 0.0)
-        self.cpu_seconds = dict.fromkeys(PHASES, 0.0)
-        self._stack: list[list] = []  # [phase, start (wall, cpu), nested (wall, cpu)]
-
-    def run(self, phase: str, function, *args, **kwargs):
-        """Call ``function`` and charge its time, less nested phases', to ``phase``."""
-        self._stack.append([phase, _now(), [0.0, 0.0]])
-        try:
-            return function(*args, **kwargs)
-        finally:
-            _, start, nested = self._stack.pop()
-            now = _now()
-            wall, cpu = now[0] - start[0], now[1] - start[1]
-            self.seconds[phase] += wall - nested[0]
-            self.cpu_seconds[phase] += cpu - nested[1]
-            if self._stack:
-                self._stack[-1][2][0] += wall
-                self._stack[-1][2][1] += cpu
-
-    def wrap(self, phase: str, function):
-        """``function`` timed as ``phase``."""
-
-        @functools.wraps(function)
-        def timed(*args, **kwargs):
-            return self.run(phase, function, *args, **kwargs)
-
-        return timed
-
-
-class TimedSolver:
-    """A CasADi nlpsol whose calls are timed as IPOPT and whose statistics are kept."""
-
-    def __init__(self, solver, clock: PhaseClock, rounds: list):
-        self._solver, self._clock, self._rounds = solver, clock, rounds
-
-    def __call__(self, **arguments):
-        start = time.perf_counter()
-        result = self._clock.run("IPOPT", self._solver, **arguments)
-        stats = self._solver.stats()
-        evaluations = {k[len("t_wall_"):]: float(v) for k, v in stats.items() if k.startswith("t_wall_nlp_")}
-        self._rounds.append(
-            {
-                "variables": int(self._solver.size1_in("x0")),
-                "iterations": int(stats.get("iter_count", 0)),
-                "wall_s": time.perf_counter() - start,
-                "evaluations_s": sum(evaluations.values()),
-                "by_function_s": evaluations,
-                "status": stats.get("return_status", "?"),
-            }
-        )
-        return result
-
-    def stats(self):
-        return self._solver.stats()
-
-
-def instrument(clock: PhaseClock, rounds: list) -> list:
-    """Wrap the planner's steps and casadi.nlpsol; returns what to restore afterwards."""
-    saved = [(module, name, getattr(module, name)) for module, name in PHASE_OF]
-    for (module, name), phase in PHASE_OF.items():
-        setattr(module, name, clock.wrap(phase, getattr(module, name)))
-    build = casadi.nlpsol
-    saved.append((casadi, "nlpsol", build))
-
-    def timed_nlpsol(*args, **kwargs):
-        solver = clock.run("NLP build", build, *args, **kwargs)
-        return TimedSolver(solver, clock, rounds)
-
-    casadi.nlpsol = timed_nlpsol
-    return saved
-
-
-def restore(saved: list) -> None:
-    for owner, name, original in saved:
-        setattr(owner, name, original)
+#: Target of the whole process [s].
+TARGET_S = 2.0
 
 
 def survey_scenario(step_m: float, constant_sun_w: float | None = None):
@@ -192,16 +76,19 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--constant-sun-w", type=float, default=None, help="a constant sun [W] instead of the clear sky (comparison)"
     )
+    parser.add_argument("--evaluation", choices=("auto", "always", "off"), default="auto", help="SOLAR_PLANNER_COMPILED")
+    parser.add_argument("--cold", action="store_true", help="an empty cache of compiled functions")
     args = parser.parse_args(argv)
     if not args.survey.is_file():
         print(f"bench_wsc_survey: the public WSC 2023 survey {args.survey} is not present.", file=sys.stderr)
         return 2
+    _, compile_log = breakdown.set_evaluation(args.evaluation, args.cold)
 
-    clock, rounds = PhaseClock(), []
-    start, cpu_start = _now()
+    clock, rounds = breakdown.PhaseClock(), []
+    start, cpu_start = breakdown.now()
     route = clock.run("route load", load_route, args.survey)
     scenario = survey_scenario(args.step_m, args.constant_sun_w)
-    saved = instrument(clock, rounds)
+    saved = breakdown.instrument(clock, rounds)
     solve_start = time.perf_counter()
     try:
         plan = planner.solve(scenario, route, quiet=True, step_m=args.step_m)
@@ -209,12 +96,13 @@ def main(argv=None) -> int:
         print(f"bench_wsc_survey: no plan: {error}", file=sys.stderr)
         return 1
     finally:
-        restore(saved)
-    total, cpu_total = _now()
+        breakdown.restore(saved)
+    total, cpu_total = breakdown.now()
     total, cpu_total = total - start, cpu_total - cpu_start
-    inner = [p for p in PHASES if p not in ("route load", "other")]
+    inner = [p for p in breakdown.PHASES if p not in ("route load", "other")]
     clock.seconds["other"] = (time.perf_counter() - solve_start) - sum(clock.seconds[p] for p in inner)
     clock.cpu_seconds["other"] = cpu_total - clock.cpu_seconds["route load"] - sum(clock.cpu_seconds[p] for p in inner)
+    process_s = breakdown.process_age_s()
 
     summary = plan.summary()
     check = summary.get("resimulation", {})
@@ -222,31 +110,31 @@ def main(argv=None) -> int:
         f"WSC 2023 survey: {route.length_m / 1000:,.1f} km, {route.distance_m.size:,} route points; "
         f"step {args.step_m:g} m; "
         f"{'clear sky' if args.constant_sun_w is None else f'constant {args.constant_sun_w:g} W sun'} "
-        "from 2023-10-22 08:30 +09:30, one stretch.\n"
+        f"from 2023-10-22 08:30 +09:30, one stretch; evaluation {summary.get('evaluation', '?')} "
+        f"({'empty cache' if args.cold else 'cache as found'}).\n"
     )
     print("| phase | wall time [s] | share | CPU time [s] |\n|---|---:|---:|---:|")
-    for phase in PHASES:
+    print(f"| import | {IMPORT_S:.2f} | | |")
+    for phase in breakdown.PHASES:
         print(
             f"| {phase} | {clock.seconds[phase]:.2f} | {clock.seconds[phase] / total:.0%} "
             f"| {clock.cpu_seconds[phase]:.2f} |"
         )
-    verdict = "met" if total <= TARGET_S else "NOT met"
-    print(f"| **total** | **{total:.2f}** | target {TARGET_S:g} s: {verdict} | {cpu_total:.2f} |\n")
+    verdict = "met" if process_s <= TARGET_S else "NOT met"
+    print(f"| **from the start of the solve** | **{total:.2f}** | | {cpu_total:.2f} |")
+    print(f"| **whole process** | **{process_s:.2f}** | target {TARGET_S:g} s: {verdict} | |\n")
     print(
-        "| IPOPT round | variables | iterations | wall [s] | of which NLP evaluations [s] | status |\n"
-        "|---:|---:|---:|---:|---:|---|"
+        "| IPOPT round | variables | iterations | wall [s] | NLP evaluations [s] | linear solver [s] | status |\n"
+        "|---:|---:|---:|---:|---:|---:|---|"
     )
     for index, r in enumerate(rounds):
         print(
             f"| {index} | {r['variables']:,} | {r['iterations']} | {r['wall_s']:.2f} | {r['evaluations_s']:.2f} "
-            f"| {r['status']} |"
+            f"| {r['linear_solver_s']:.2f} | {r['status']} |"
         )
-    if rounds:
-        names = sorted(rounds[0]["by_function_s"])
-        summed = {name: sum(r["by_function_s"].get(name, 0.0) for r in rounds) for name in names}
-        print("\nNLP evaluations, all rounds [s]: " + ", ".join(f"{n} {summed[n]:.2f}" for n in names))
+    print("\n" + "\n".join(breakdown.breakdown_lines(clock, rounds, compile_log)))
     print(
-        f"\nResult: {plan.total_time_s / 3600:.3f} h, {plan.average_speed_kph:.2f} km/h average, "
+        f"\nResult: {plan.total_time_s / 3600:.3f} h ({plan.total_time_s!r} s), {plan.average_speed_kph:.2f} km/h average, "
         f"final SOC {plan.final_soc:.4f}; {summary['nodes']:,} nodes after {summary.get('mesh_refinements', 0)} "
         f"refinement(s), {summary.get('iterations', 0)} IPOPT iterations in all, first guess "
         f"{summary.get('first_guess', '?')}.\n"

@@ -18,7 +18,6 @@ from .api import Race
 from .errors import InfeasibleError, InputError, PlannerError, SolverFailure
 from .ocp.drive import SolveOptions
 from .plan import Plan
-from .plot import plan_figure
 from .route import Route
 from .scenario import Scenario, load_scenario, scenario_from_dict
 
@@ -33,10 +32,21 @@ def solve(scenario, route=None, **options):
 
 def plot_plan(plan, path=None):
     """The plan figure (see :func:`planner.plot.plan_figure`); saved to ``path`` if given."""
+    from .plot import plan_figure  # matplotlib is imported only when a figure is drawn
+
     figure = plan_figure(plan)
     if path is not None:
         figure.savefig(path, dpi=120)
     return figure
+
+
+def __getattr__(name):
+    # ``planner.plan_figure`` without importing matplotlib with the package
+    if name == "plan_figure":
+        from .plot import plan_figure
+
+        return plan_figure
+    raise AttributeError(f"module 'planner' has no attribute {name!r}")
 
 
 __all__ = [

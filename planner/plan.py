@@ -16,10 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from .output import write_output_set
-from .plot import plan_figure_png
 from .text import fixed
 
 J_PER_WH = 3600.0
@@ -155,6 +153,8 @@ class Plan:
     def to_frame(self):
         """The profile as a pandas DataFrame, one row per node, units in the column
         names (the columns of ``profile.csv``)."""
+        import pandas as pd  # imported where a frame is asked for: it costs a second to import
+
         return pd.DataFrame({name: np.asarray(values) for name, values in self.profile_columns().items()})
 
     @property
@@ -255,6 +255,7 @@ class Plan:
         ``summary.json``, whose ``files`` lists them all (itself included)."""
         contents = {"profile.csv": self.profile_csv().encode()}
         if plot:
+            from .plot import plan_figure_png  # matplotlib is imported only when a figure is drawn
 
             contents["profile.png"] = plan_figure_png(self)
         summary = self.summary()

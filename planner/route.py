@@ -48,13 +48,13 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pyproj
 
 from .errors import InputError
 
@@ -76,7 +76,12 @@ KERNEL_TRUNCATION_SIGMAS = 4.0
 ELEVATION_TOLERANCE_M = 12.0
 ELEVATION_RMS_TOLERANCE_M = 1.0
 
-_GEOD = pyproj.Geod(ellps="WGS84")
+@functools.lru_cache(maxsize=1)
+def _geod():
+    """The WGS84 ellipsoid's geodesics (pyproj imported where a route has coordinates)."""
+    import pyproj
+
+    return pyproj.Geod(ellps="WGS84")
 
 _STANDARD_COLUMNS = (
     "distance_m",
@@ -1045,7 +1050,7 @@ def cumulative_geodesic_distance(latitude_deg, longitude_deg) -> np.ndarray:
     """
     lat = np.asarray(latitude_deg, dtype=float)
     lon = np.asarray(longitude_deg, dtype=float)
-    _, _, step = _GEOD.inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
+    _, _, step = _geod().inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
     return np.concatenate(([0.0], np.cumsum(step)))
 
 
@@ -1100,7 +1105,7 @@ def node_headings(latitude_deg, longitude_deg, label="route") -> np.ndarray:
     """
     lat = np.asarray(latitude_deg, dtype=float)
     lon = np.asarray(longitude_deg, dtype=float)
-    forward, back, length = _GEOD.inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
+    forward, back, length = _geod().inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
     arriving = np.radians(np.asarray(back) + 180.0)
     leaving = np.radians(np.asarray(forward))
     length = np.asarray(length)

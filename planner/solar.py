@@ -25,6 +25,8 @@ from __future__ import annotations
 import csv
 import datetime as _dt
 import functools
+import hashlib
+import importlib.metadata
 import math
 import warnings
 from dataclasses import dataclass
@@ -35,6 +37,7 @@ import casadi as ca
 import numpy as np
 
 from . import mathops as m
+from .cache import stored_arrays
 from .errors import InputError
 
 #: Clear-sky grid spacing along the route [m].  The sun's position moves by about 0.4 deg
@@ -357,6 +360,16 @@ def _smooth_positive_part(value, width):
     return 0.5 * (value + m.smooth_abs(value, width) - width)
 
 
+#: The names of :func:`_tilted_parts`.
+TILTED_PARTS = ("diffuse", "beam_level", "beam_north", "beam_east")
+
+
+@functools.lru_cache(maxsize=1)
+def _source_digest() -> str:
+    """This module's source, hashed: any change to how the tables are computed is a new key."""
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+
+
 def _tilted_parts(zenith, azimuth, sky, tilt_deg) -> dict[str, np.ndarray]:
     """Irradiance on a tilted array split so the array's azimuth enters linearly [W m^-2].
 
@@ -442,20 +455,49 @@ class ClearSkySolar(SolarModel):
         #: Times the splines cover; outside them the power is zero [s].
         self.valid_time_s = (float(self.time_grid_s[0]), float(self.time_grid_s[-1]))
         grid_distance, grid_time = np.meshgrid(self.distance_grid_m, self.time_grid_s, indexing="ij")
-        zenith, azimuth, sky = self._sun_and_sky(grid_distance.ravel(), grid_time.ravel())
+        # pvlib's sun over the grid is the same for the same places, times and array: kept
+        # on disk, a second run of the race neither imports pvlib nor computes it
+        tables = stored_arrays(
+            "clear-sky", self._table_key(), lambda: self._irradiance_tables(grid_distance.ravel(), grid_time.ravel())
+        )
 
         def spline(name, irradiance):
             values = irradiance.reshape(grid_distance.shape)
             return GridSpline(name, self.distance_grid_m, self.time_grid_s, values)
 
-        parked = _plane_of_array(zenith, azimuth, sky, self.stationary_tilt_deg, azimuth)
-        self._parked = spline("clear_sky_parked", parked)
+        self._parked = spline("clear_sky_parked", tables["parked"])
         if self.array_tilt_deg:
-            parts = _tilted_parts(zenith, azimuth, sky, self.array_tilt_deg)
+            parts = {name: tables[name] for name in TILTED_PARTS}
             self._tilted = {name: spline(f"clear_sky_{name}", values) for name, values in parts.items()}
             self._heading_east, self._heading_north = _heading_splines(route)
         else:
-            self._flat = spline("clear_sky_flat", _plane_of_array(zenith, azimuth, sky, 0.0, 180.0))
+            self._flat = spline("clear_sky_flat", tables["flat"])
+
+    def _table_key(self) -> bytes:
+        """Everything the irradiance tables depend on, as bytes (see :func:`planner.cache.stored_arrays`)."""
+        latitude, longitude = (np.asarray(v, dtype=float) for v in self.route.position_at(self.distance_grid_m))
+        altitude = np.asarray(self.route.elevation_at(self.distance_grid_m), dtype=float)
+        try:
+            pvlib_version = importlib.metadata.version("pvlib")
+        except importlib.metadata.PackageNotFoundError:
+            pvlib_version = "?"
+        shape = self.distance_grid_m.shape
+        numbers = (self.distance_grid_m, self.time_grid_s, *(np.broadcast_to(a, shape) for a in (latitude, longitude, altitude)))
+        words = (
+            f"{_source_digest()}; pvlib {pvlib_version}; {self.race_start.isoformat()}; {self.route.length_m!r}; "
+            f"{self.array_tilt_deg!r}; {self.stationary_tilt_deg!r}"
+        )
+        return words.encode() + b"".join(np.ascontiguousarray(a, dtype=float).tobytes() for a in numbers)
+
+    def _irradiance_tables(self, distance_m: np.ndarray, time_s: np.ndarray) -> dict:
+        """Plane-of-array irradiance at the grid's points, parked and driving [W m^-2]."""
+        zenith, azimuth, sky = self._sun_and_sky(distance_m, time_s)
+        tables = {"parked": _plane_of_array(zenith, azimuth, sky, self.stationary_tilt_deg, azimuth)}
+        if self.array_tilt_deg:
+            tables.update(_tilted_parts(zenith, azimuth, sky, self.array_tilt_deg))
+        else:
+            tables["flat"] = _plane_of_array(zenith, azimuth, sky, 0.0, 180.0)
+        return tables
 
     def _sun_and_sky(self, distance_m: np.ndarray, time_s: np.ndarray):
         """Apparent zenith [deg], azimuth [deg] and clear sky {ghi, dni, dhi} [W m^-2] per point.

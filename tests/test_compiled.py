@@ -49,7 +49,7 @@ def _calls(log: Path) -> int:
 
 
 def _libraries(folder: Path) -> int:
-    return len(list(folder.glob("*/*.so")))
+    return len(list(folder.glob("compiled/*/*.so")))
 
 
 def _small_function() -> ca.Function:
@@ -186,3 +186,53 @@ def test_by_default_only_functions_called_often_are_compiled(cache, monkeypatch)
     assert _calls(log) == 0 and compiled_module.evaluation(start) == "interpreted"
     assert compiled(function, uses=compiled_module.MIN_USES) is not function
     assert _calls(log) == 1 and compiled_module.evaluation(start) == "partly compiled"
+
+
+# --------------------------------------------------------------------------------------
+# The clear sky's tables on disk (planner.cache)
+# --------------------------------------------------------------------------------------
+def _clear_sky(route, tilt_deg=0.0):
+    from test_solar import RACE_START
+
+    from planner.solar import ClearSkySolar
+
+    return ClearSkySolar(route, RACE_START, 86400.0, array_area_m2=4.0, array_efficiency=0.24, array_tilt_deg=tilt_deg)
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 20.0])
+def test_the_clear_sky_tables_are_read_back_and_give_the_same_sun(tmp_path, monkeypatch, tilt_deg):
+    """The second model of the same route and day reads its tables from the cache (pvlib's
+    sun is not computed again) and gives the same power to the last bit, driving and
+    parked; another route, or a corrupt entry, is computed afresh.  Catches: a cache
+    that is not used, one that returns other numbers than pvlib's, a key that mixes two
+    routes, a broken entry that breaks the solve."""
+    from test_solar import ALICE_SPRINGS, LineRoute
+
+    from planner import solar
+
+    monkeypatch.setenv("SOLAR_PLANNER_CACHE", str(tmp_path))
+    route = LineRoute(ALICE_SPRINGS, ALICE_SPRINGS, 50_000.0, 580.0)
+    first = _clear_sky(route, tilt_deg)
+    entries = list((tmp_path / "clear-sky").glob("*.npz"))
+    assert len(entries) == 1
+
+    computed = []
+    original = solar.ClearSkySolar._sun_and_sky
+    monkeypatch.setattr(solar.ClearSkySolar, "_sun_and_sky", lambda self, d, t: computed.append(1) or original(self, d, t))
+    second = _clear_sky(route, tilt_deg)
+    assert not computed, "the second model read its tables"
+    distance = np.linspace(0.0, 50_000.0, 37)
+    time_s = np.linspace(0.0, 86400.0, 37)
+    np.testing.assert_array_equal(second.power_w(distance, time_s), first.power_w(distance, time_s))
+    np.testing.assert_array_equal(second.stationary_power_w(distance, time_s), first.stationary_power_w(distance, time_s))
+    assert float(np.max(first.power_w(distance, time_s))) > 100.0, "a real midday sun, not zeros"
+
+    elsewhere = _clear_sky(LineRoute((-12.46, 130.84), (-12.90, 131.0), 50_000.0, 100.0), tilt_deg)
+    assert computed, "another route is computed"
+    assert not np.array_equal(elsewhere.power_w(distance, time_s), first.power_w(distance, time_s))
+
+    entries[0].write_bytes(b"not a table")
+    computed.clear()
+    again = _clear_sky(route, tilt_deg)
+    assert computed
+    np.testing.assert_array_equal(again.power_w(distance, time_s), first.power_w(distance, time_s))

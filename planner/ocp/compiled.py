@@ -25,7 +25,8 @@ Environment variables:
     the interpreter is as fast); ``1``, ``true``, ``yes``, ``on`` or ``always``: every
     function; ``0``, ``false``, ``no`` or ``off``: none, CasADi's interpreter throughout.
 ``SOLAR_PLANNER_CACHE``
-    the cache folder; default ``$XDG_CACHE_HOME/solar-planner`` (``~/.cache/solar-planner``).
+    the cache folder (:mod:`planner.cache`); default ``$XDG_CACHE_HOME/solar-planner``
+    (``~/.cache/solar-planner``); the libraries are in a sub-folder per compiler and CasADi.
 ``SOLAR_PLANNER_CC``
     the C compiler; default the first of ``cc``, ``gcc``, ``clang`` on the ``PATH``.
 
@@ -46,14 +47,14 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..cache import CACHE_VARIABLE, cache_folder
+
 #: Environment variable that chooses when to compile (module docstring).
 MODE_VARIABLE = "SOLAR_PLANNER_COMPILED"
 #: Its values that turn compilation off, and those that compile every function.
 OFF, ALWAYS = ("0", "false", "no", "off"), ("1", "true", "yes", "on", "always")
 #: Calls per NLP evaluation from which a function is compiled by default [-].
 MIN_USES = 1000
-#: Environment variable naming the cache folder.
-CACHE_VARIABLE = "SOLAR_PLANNER_CACHE"
 #: Environment variable naming the C compiler.
 COMPILER_VARIABLE = "SOLAR_PLANNER_CC"
 #: Compilers tried, in order, when none is named.
@@ -96,15 +97,6 @@ class _State:
     counts = {"compiled": 0, "interpreted": 0}
 
 
-def cache_folder() -> Path:
-    """The folder of compiled libraries (``SOLAR_PLANNER_CACHE`` or the user's cache)."""
-    named = os.environ.get(CACHE_VARIABLE)
-    if named:
-        return Path(named).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "solar-planner"
-
-
 def _compiler() -> str | None:
     named = os.environ.get(COMPILER_VARIABLE)
     if named:
@@ -125,7 +117,7 @@ def _jit_options(cache: str, compiler: str) -> tuple[dict, Path]:
     """CasADi's JIT options that compile through the caching script, and its folder."""
     compile_command = f"{compiler} {FLAGS}"
     key = hashlib.sha256("\0".join((SCRIPT, compile_command, ca.__version__)).encode()).hexdigest()[:16]
-    folder = Path(cache) / key
+    folder = Path(cache) / "compiled" / key
     work = folder / "work"
     work.mkdir(parents=True, exist_ok=True)
     script = folder / "compile.sh"
