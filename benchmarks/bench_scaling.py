@@ -17,7 +17,11 @@ table measures the NLP alone; one more run at ``--dp-nodes`` starts from the
 dynamic-programming guess for comparison.  Printed: a Markdown table per run (nodes,
 wall time, IPOPT iterations summed over the refinement rounds, time per iteration,
 optimal time, the re-simulation deviations in time and energy) and the least-squares
-exponent of wall time against nodes on log-log axes.
+exponent of wall time against nodes on log-log axes, then each run's breakdown
+(:mod:`breakdown`): guess, NLP build, IPOPT's function evaluations, its linear solver and
+the rest of IPOPT.  ``--evaluation`` chooses how the interval functions are evaluated
+(``SOLAR_PLANNER_COMPILED``: ``auto``, ``always``, ``off``); ``--cold`` starts from an
+empty cache of compiled functions and reports the compiles' wall time.
 """
 
 from __future__ import annotations
@@ -30,9 +34,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from planner import PlannerError, Route, SolveOptions, scenario_from_dict  # noqa: E402
 from planner.api import solve  # noqa: E402
+
+import breakdown  # noqa: E402
 
 #: Route length [m].
 LENGTH_M = 3_000_000.0
@@ -81,11 +88,15 @@ def run_once(scenario, route, nodes: int, global_guess: bool) -> dict:
     energy_error, refinements, guess, status
     """
     options = SolveOptions(quiet=True, step_m=route.length_m / nodes, global_guess=global_guess)
+    phases, rounds = breakdown.PhaseClock(), []
+    saved = breakdown.instrument(phases, rounds)
     clock = time.perf_counter()
     try:
         plan = solve(scenario, route, options)
     except PlannerError as error:
         return {"asked": nodes, "wall_s": time.perf_counter() - clock, "status": f"failed: {error}"}
+    finally:
+        breakdown.restore(saved)
     wall = time.perf_counter() - clock
     summary = plan.summary()
     check = summary.get("resimulation", {})
@@ -102,6 +113,10 @@ def run_once(scenario, route, nodes: int, global_guess: bool) -> dict:
         "refinements": summary.get("mesh_refinements", 0),
         "guess": summary.get("first_guess", "?"),
         "status": summary["status"],
+        "evaluation": summary.get("evaluation", "?"),
+        "guess_s": phases.seconds["guess"],
+        "build_s": phases.seconds["NLP build"],
+        **breakdown.ipopt_split(rounds),
     }
 
 
@@ -125,6 +140,22 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def breakdown_table(rows: list[dict]) -> str:
+    """Where each run's wall time went, as a Markdown table [s]."""
+    lines = [
+        "| nodes | evaluation | guess [s] | NLP build [s] | IPOPT [s] | NLP evaluations [s] | linear solver [s] "
+        "| rest of IPOPT [s] |\n|---:|---|---:|---:|---:|---:|---:|---:|"
+    ]
+    for r in rows:
+        if r.get("status") != "optimal":
+            continue
+        lines.append(
+            f"| {r['nodes']:,} | {r['evaluation']} | {r['guess_s']:.2f} | {r['build_s']:.2f} | {r['ipopt_s']:.2f} "
+            f"| {r['evaluations_s']:.2f} | {r['linear_solver_s']:.2f} | {r['rest_s']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
 def wall_time_exponent(rows: list[dict]) -> float:
     """Least-squares slope of log(wall time) against log(nodes) over the solved rows [-]."""
     solved = [r for r in rows if r.get("status") == "optimal"]
@@ -140,7 +171,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES), help="node counts to ask for")
     parser.add_argument("--dp-nodes", type=int, default=1_000, help="node count of the run with the DP guess (0: none)")
+    parser.add_argument("--evaluation", choices=("auto", "always", "off"), default="auto", help="SOLAR_PLANNER_COMPILED")
+    parser.add_argument("--cold", action="store_true", help="an empty cache of compiled functions")
     args = parser.parse_args(argv)
+    _, compile_log = breakdown.set_evaluation(args.evaluation, args.cold)
 
     route = rolling_hills()
     scenario = benchmark_scenario()
@@ -157,6 +191,11 @@ def main(argv=None) -> int:
     print("\nTiming runs (global_guess=False, cruise-speed first guess):\n")
     print(markdown_table(rows))
     print(f"\nFitted exponent of wall time against nodes (least squares, log-log): {wall_time_exponent(rows):.2f}")
+    print("\nWhere the time went:\n")
+    print(breakdown_table(rows))
+    if compile_log is not None:
+        count, seconds = breakdown.compile_seconds(compile_log)
+        print(f"\nCompiles (empty cache): {count}, {seconds:.2f} s of compiler wall time (inside the NLP builds).")
     if args.dp_nodes:
         dp_row = run_once(scenario, route, args.dp_nodes, global_guess=True)
         print("\nOne run with the dynamic-programming first guess (global_guess=True):\n")

@@ -173,18 +173,20 @@ def test_turned_off_by_the_environment(cache, monkeypatch, capfd):
 
 
 @needs_compiler
-def test_by_default_only_functions_called_often_are_compiled(cache, monkeypatch):
-    """Unset ``SOLAR_PLANNER_COMPILED``: a function mapped over fewer than ``MIN_USES``
-    intervals stays interpreted (and compiles nothing), one mapped over more is compiled;
-    ``evaluation`` counts them.  Catches: a cold compile paid on every small race, or a
-    large one left to the interpreter, or a summary that misreports a mix."""
+def test_by_default_a_function_is_compiled_once_it_is_called_often(cache, monkeypatch):
+    """Unset ``SOLAR_PLANNER_COMPILED``: a function asked for with fewer than ``MIN_USES``
+    uses in all stays interpreted (and compiles nothing); the uses add up over calls (the
+    phases of a race, its later builds) until it is compiled; ``evaluation`` counts them.
+    Catches: a cold compile paid on every small race, a race of many short phases (or
+    many builds) left to the interpreter, a summary that misreports a mix."""
     monkeypatch.delenv("SOLAR_PLANNER_COMPILED")
     folder, log = cache
     start = compiled_module.marker()
     function = _small_function()
-    assert compiled(function, uses=compiled_module.MIN_USES - 1) is function
+    half = compiled_module.MIN_USES // 2 + 1
+    assert compiled(function, uses=half - 2) is function
     assert _calls(log) == 0 and compiled_module.evaluation(start) == "interpreted"
-    assert compiled(function, uses=compiled_module.MIN_USES) is not function
+    assert compiled(_small_function(), uses=half) is not function, "the same function, built again, adds its uses"
     assert _calls(log) == 1 and compiled_module.evaluation(start) == "partly compiled"
 
 

@@ -19,10 +19,11 @@ planning at the same time share the folder safely.
 Environment variables:
 
 ``SOLAR_PLANNER_COMPILED``
-    unset or ``auto``: a function is compiled where each evaluation of the NLP calls it
-    :data:`MIN_USES` times or more (a compile costs about a second once per model, and the
-    loading of a cached library a few hundredths of a second per process: below that
-    the interpreter is as fast); ``1``, ``true``, ``yes``, ``on`` or ``always``: every
+    unset or ``auto``: a function is compiled once the NLPs built in this process have
+    called it :data:`MIN_USES` times per evaluation, summed over the phases of a race and
+    over its builds (orderings, meshes, cases): a compile costs about a second once per
+    model and machine, the loading of a cached library a few hundredths of a second per
+    process, and on a small race the interpreter is as fast; ``1``, ``true``, ``yes``, ``on`` or ``always``: every
     function; ``0``, ``false``, ``no`` or ``off``: none, CasADi's interpreter throughout.
 ``SOLAR_PLANNER_CACHE``
     the cache folder (:mod:`planner.cache`); default ``$XDG_CACHE_HOME/solar-planner``
@@ -94,6 +95,8 @@ class _State:
     #: compiled functions by the digest of their serialized form: a function built again
     #: (the next mesh, the next case) is the same object, with the derivatives made already
     made: dict = {}
+    #: calls per NLP evaluation asked for so far, by the same digest
+    uses: dict = {}
     counts = {"compiled": 0, "interpreted": 0}
 
 
@@ -187,17 +190,21 @@ def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
     ----------
     function : any CasADi SX function
     uses : how many times one evaluation of the NLP calls it (the intervals it is mapped
-        over) [-]
+        over) [-]; the default compiles it at once
     """
     mode = _mode()
-    if mode == "off" or (mode == "auto" and uses < MIN_USES):
+    if mode == "off":
+        return _interpreted(function)
+    folder = cache_folder()
+    digest = hashlib.sha256(f"{folder}\0{_compiler()}\0{function.serialize()}".encode()).hexdigest()
+    # the uses add up over the phases of a race and its builds (orderings, meshes, cases)
+    _State.uses[digest] = _State.uses.get(digest, 0) + int(uses)
+    if mode == "auto" and _State.uses[digest] < MIN_USES:
         return _interpreted(function)
     reason = _why_not()
     if reason is not None:
         _tell(reason)
         return _interpreted(function)
-    folder = cache_folder()
-    digest = hashlib.sha256(f"{folder}\0{_compiler()}\0{function.serialize()}".encode()).hexdigest()
     made = _State.made.get(digest)
     if made is None:
         try:
@@ -240,4 +247,5 @@ def reset() -> None:
     _State.failure = None
     _State.told = False
     _State.made.clear()
+    _State.uses.clear()
     _State.counts.update(compiled=0, interpreted=0)
