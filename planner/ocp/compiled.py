@@ -21,19 +21,20 @@ Environment variables:
 ``SOLAR_PLANNER_COMPILED``
     unset or ``auto``: a function is compiled once the NLPs built in this process have
     called it :data:`MIN_USES` times per evaluation, summed over the phases of a race and
-    over its builds (orderings, meshes, cases): a compile costs about a second once per
+    over its builds (orderings, meshes, cases): a compile costs a second or two once per
     model and machine, the loading of a cached library a few hundredths of a second per
-    process, and on a small race the interpreter is as fast; ``1``, ``true``, ``yes``, ``on`` or ``always``: every
-    function; ``0``, ``false``, ``no`` or ``off``: none, CasADi's interpreter throughout.
+    process, and on a small race the interpreter is as fast; ``1``, ``true``, ``yes``,
+    ``on`` or ``always``: every function; ``0``, ``false``, ``no`` or ``off``: none,
+    CasADi's interpreter throughout.
 ``SOLAR_PLANNER_CACHE``
     the cache folder (:mod:`planner.cache`); default ``$XDG_CACHE_HOME/solar-planner``
     (``~/.cache/solar-planner``); the libraries are in a sub-folder per compiler and CasADi.
 ``SOLAR_PLANNER_CC``
     the C compiler; default the first of ``cc``, ``gcc``, ``clang`` on the ``PATH``.
 
-Without a compiler, a POSIX shell, CasADi 3.8 or later (its JIT's ``directory`` option),
-or when a compile fails, the functions are left to the interpreter and one line on standard
-error says why.  The compiler's flags (``-O1``) are measured: ``-O2`` and ``-O3`` took 2
+Without a C compiler, a POSIX shell (``sh``, ``cksum``, ``cmp``, ``cp``) or CasADi 3.8 or
+later (whose JIT writes its files into a given folder), or when a compile fails, the
+functions are left to the interpreter and one line on standard error says why.  The compiler's flags (``-O1``) are measured: ``-O2`` and ``-O3`` took 2
 and 4 times as long to compile the largest Hessian kernel and ran it no faster.
 """
 
