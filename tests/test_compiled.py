@@ -64,11 +64,12 @@ def _derivatives(function: ca.Function, point) -> tuple:
     """Value, Jacobian and Hessian of a weighted sum of the outputs at ``point``, through an
     MX graph that calls ``function`` (as the NLP does: its derivatives come from AD over the call)."""
     inputs = [ca.MX.sym(function.name_in(i), function.sparsity_in(i)) for i in range(function.n_in())]
-    outputs = function(*inputs)
+    outputs = function.call(inputs)
     flat = ca.vertcat(*(ca.vec(value) for value in inputs))
-    weighted = 0.7 * outputs[0] - 1.3 * outputs[1][0] + 0.4 * outputs[1][1]
+    rows = ca.vertcat(*(ca.vec(value) for value in outputs))
+    weighted = ca.dot(ca.DM(np.linspace(0.7, -1.3, rows.numel())), rows) + rows[0] ** 2
     hessian, gradient = ca.hessian(weighted, flat)
-    evaluate = ca.Function("derivatives", inputs, [ca.vertcat(*(ca.vec(o) for o in outputs)), ca.jacobian(ca.vertcat(*outputs), flat), hessian, gradient])
+    evaluate = ca.Function("derivatives", inputs, [rows, ca.jacobian(rows, flat), hessian, gradient])
     return tuple(np.asarray(value) for value in evaluate(*point))
 
 
@@ -188,6 +189,25 @@ def test_by_default_a_function_is_compiled_once_it_is_called_often(cache, monkey
     assert _calls(log) == 0 and compiled_module.evaluation(start) == "interpreted"
     assert compiled(_small_function(), uses=half) is not function, "the same function, built again, adds its uses"
     assert _calls(log) == 1 and compiled_module.evaluation(start) == "partly compiled"
+
+
+@needs_compiler
+def test_a_compiled_spline_and_its_derivatives_equal_the_interpreted(cache):
+    """The sun's and wind's B-spline wrapper (an MX function) compiled: value, Jacobian and
+    Hessian equal the interpreter's, and the derivatives are compiled too.  Catches: an MX
+    function rebuilt wrongly (inputs, outputs), a spline whose compiled derivatives differ."""
+    from planner.solar import GridSpline
+
+    folder, _ = cache
+    distance, time_s = np.linspace(0.0, 50_000.0, 6), np.linspace(0.0, 36_000.0, 5)
+    values = np.outer(np.cos(distance / 20_000.0), np.sin(time_s / 20_000.0 + 0.3)) * 800.0
+    spline = GridSpline("test_spline", distance, time_s, values)
+    fast = compiled(spline.function)
+    assert fast is not spline.function and _libraries(folder) == 1
+    point = [np.array([12_345.0, 20_001.0])]
+    for want, got in zip(_derivatives(spline.function, point), _derivatives(fast, point)):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+    assert _libraries(folder) > 2
 
 
 # --------------------------------------------------------------------------------------

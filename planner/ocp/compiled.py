@@ -1,12 +1,13 @@
 """Interval functions compiled to C once per machine, CasADi's interpreter as the fallback.
 
-:func:`compiled` takes a CasADi ``SX`` function and returns the same function with CasADi's
-just-in-time compilation switched on.  CasADi then generates C for the function and for
+:func:`compiled` takes a CasADi function (the interval functions are ``SX``, the sun's and
+the wind's splines ``MX``) and returns the same function with CasADi's just-in-time
+compilation switched on.  CasADi then generates C for the function and for
 every derivative it makes of it while building the NLP's derivatives for IPOPT (the
 forward sweeps of the constraint Jacobian, the reverse sweep of the gradient, the
 forward-over-reverse sweeps of the Hessian of the Lagrangian), each as one C function, and
 calls the compiled code wherever the interpreter would have run.  The wrapper does not look
-at the function's inputs or outputs: any ``SX`` function is compiled the same way.
+at the function's inputs or outputs: any function is compiled the same way.
 
 The compiler is called through a small shell script that keeps every shared library it
 builds in a cache folder, named by the CRC and the size of the generated source and checked
@@ -183,13 +184,14 @@ def _interpreted(function: ca.Function) -> ca.Function:
 
 
 def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
-    """``function`` (an SX function) compiled with every derivative CasADi makes of it, or
+    """``function`` (an SX function, or an MX one such as a spline's) compiled with every
+    derivative CasADi makes of it, or
     ``function`` itself where it is not worth it or this process cannot compile (module
     docstring).
 
     Parameters
     ----------
-    function : any CasADi SX function
+    function : a CasADi SX or MX function
     uses : how many times one evaluation of the NLP calls it (the intervals it is mapped
         over) [-]; the default compiles it at once
     """
@@ -210,7 +212,7 @@ def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
     if made is None:
         try:
             options, folder = _jit_options(str(folder), _compiler())
-            symbols = function.sx_in()
+            symbols = function.mx_in() if function.is_a("MXFunction") else function.sx_in()
             made = ca.Function(
                 function.name(), symbols, function.call(symbols), function.name_in(), function.name_out(), options
             )
