@@ -16,10 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from .output import write_output_set
-from .plot import plan_figures_png
 from .text import fixed
 
 J_PER_WH = 3600.0
@@ -165,6 +163,8 @@ class Plan:
     def to_frame(self):
         """The profile as a pandas DataFrame, one row per node, units in the column
         names (the columns of ``profile.csv``)."""
+        import pandas as pd  # imported where a frame is asked for: it costs a second to import
+
         return pd.DataFrame({name: np.asarray(values) for name, values in self.profile_columns().items()})
 
     @property
@@ -280,6 +280,8 @@ class Plan:
             sheet = driver_sheet(self, sheet_km)
             contents["sheet.csv"] = sheet.csv_text().encode()
         if plot:
+            from .plot import plan_figures_png  # matplotlib is imported only when a figure is drawn
+
             contents.update(plan_figures_png(self))
         summary = self.summary()
         if sheet is not None:

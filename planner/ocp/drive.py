@@ -35,6 +35,7 @@ import numpy as np
 from ..errors import InfeasibleError, SolverFailure
 from ..plan import J_PER_WH, Plan
 from . import check as checks
+from . import compiled
 from .guesses import (
     Start,
     check_climbable,
@@ -667,6 +668,7 @@ def _from_neighbour(ctx: RaceContext, transcription, cache: SolverCache, structu
 
 def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=None) -> Plan:
     clock = _time.perf_counter()
+    since = compiled.marker()
     run = _Run()
     cache, structure = options.solvers, None
     best = None
@@ -711,6 +713,7 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
             "solver_status": solution.status,
             "resimulation": checks.report(plans, check),
             "objective": ctx.scenario.race.objective,
+            "evaluation": compiled.evaluation(since),
         }
     )
     if ctx.end_s is not None:
