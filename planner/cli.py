@@ -198,7 +198,6 @@ def _clock_argument(text: str):
 
 
 def _command_replan(args) -> int:
-
     scenario, route = _load(args)
     check_output_folder(args.out)
     _sheet_km(args)
@@ -218,7 +217,6 @@ def _command_replan(args) -> int:
 
 
 def _command_compare(args) -> int:
-
     from .compare import compare, comparison_files
     from .output import write_output_set
 
@@ -233,6 +231,7 @@ def _command_compare(args) -> int:
         + (f"re-planned arrival {fixed(rest['arrival_difference_s'], 0)} s against the plan's" if "arrival_difference_s" in rest else rest["status"])
         + f"; wrote {args.out}"
     )
+    return 0
 
 
 def _command_rates(args) -> int:

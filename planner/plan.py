@@ -9,6 +9,7 @@ files follow the umask.  ``summary.json`` lists the run's files under ``files``.
 from __future__ import annotations
 
 import csv
+import datetime as _dt
 import io
 import json
 import re
@@ -338,8 +339,8 @@ def event_clock_iso(race_start, time_s) -> list[str] | None:
     """
     if race_start is None or race_start.utcoffset() is None:
         return None
-    stamps = pd.Timestamp(race_start) + pd.to_timedelta(np.round(np.asarray(time_s, dtype=float)), unit="s")
-    return [stamp.isoformat() for stamp in stamps]
+    seconds = np.round(np.asarray(time_s, dtype=float))
+    return [(race_start + _dt.timedelta(seconds=float(t))).isoformat() for t in np.atleast_1d(seconds)]
 
 
 _FIXED_FORMAT = re.compile(r"^\{:\.(\d+)f\}$")

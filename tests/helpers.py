@@ -796,12 +796,17 @@ SUMMARY_KEYS = (
 )
 
 
+#: The columns of ``profile.csv`` that are text (the local clock, ISO 8601).
+TEXT_COLUMNS = ("clock_local",)
+
+
 def read_profile(path) -> dict[str, np.ndarray]:
-    """The columns of a ``profile.csv`` as float arrays, by header name."""
+    """The columns of a ``profile.csv`` as float arrays (text columns as strings), by header name."""
     with open(Path(path), newline="") as stream:
         rows = list(csv.reader(stream))
     header, body = rows[0], rows[1:]
-    return {name: np.array([float(row[i]) for row in body]) for i, name in enumerate(header)}
+    return {name: np.array([row[i] if name in TEXT_COLUMNS else float(row[i]) for row in body])
+            for i, name in enumerate(header)}
 
 
 def plan_from_profile(columns: dict[str, np.ndarray], interval_controls: bool | None = None):
