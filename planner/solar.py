@@ -650,6 +650,14 @@ class WeatherSolar(ClearSkySolar):
             time_step_s=min(CLEAR_SKY_TIME_STEP_S, float(np.min(weather.period_s))),
         )
 
+    def _table_key(self) -> bytes:
+        """The clear sky's key and the file's: its indices, where and when they hold (a
+        weather file's tables must never be read back as the clear sky's or another file's)."""
+        parts = [np.asarray(self.indices[name], dtype=float) for name in sorted(self.indices)]
+        parts += [np.asarray(self.weather.distance_m, dtype=float), np.asarray(self.weather.midpoints_s(self.race_start), dtype=float)]
+        words = f"weather; {sorted(self.indices)}; {[a.shape for a in parts]}".encode()
+        return super()._table_key() + words + b"".join(np.ascontiguousarray(a).tobytes() for a in parts)
+
     def _sun_and_sky(self, distance_m: np.ndarray, time_s: np.ndarray):
         """Sun position [deg] and the file's sky {ghi, dni, dhi} [W m^-2] per point."""
         import pvlib
