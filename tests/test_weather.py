@@ -436,3 +436,19 @@ def test_the_sample_weather_scenario_is_understood(capsys):
     weather = read_weather(root / "weather" / "wsc_weather.csv")
     weather.on_route(load_builtin_route("wsc_stuart_highway"))
     assert weather.latitude_deg.size == 11 and float(np.max(weather.offset_m)) < 5_000.0
+
+
+def test_a_weather_suns_tables_are_never_read_back_as_another_suns(files, tmp_path, monkeypatch):
+    """The clear sky's tables are cached on disk by their inputs; a weather sun on the same
+    route, start and grid must not read them back (nor one file's tables another's).
+    Catches a cache key without the file: in a shared cache the band's sun was the clear
+    sky's (a plan 13 % off pvlib on the file's data, no slowdown in the band)."""
+    monkeypatch.setenv("SOLAR_PLANNER_CACHE", str(tmp_path / "cache"))
+    clear, band = (WeatherSolar(ROUTE, START, 8 * 3600.0, AREA_M2, EFFICIENCY, read_weather(files[name])) for name in ("clear", "band"))
+    again = WeatherSolar(ROUTE, START, 8 * 3600.0, AREA_M2, EFFICIENCY, read_weather(files["band"]))
+    place, noon = np.array([80_000.0]), np.array([4.0 * 3600.0])
+    power = {name: float(np.asarray(model.power_w(place, noon)).ravel()[0]) for name, model in
+             (("clear", clear), ("band", band), ("again", again))}
+    print(f"\npower at 80 km, 4 h in: {power}")
+    assert power["band"] < 0.6 * power["clear"], "the band's tables are its own"
+    assert power["again"] == pytest.approx(power["band"], rel=1e-12), "read back as written"
