@@ -170,8 +170,8 @@ show(figure)
 # `routes/wsc_losses.toml` is the same race and car with the losses teams model (its
 # comments cite the values): a motor loss model in place of the 95 % / 80 % efficiencies,
 # the pack behind its internal resistance, and an array that loses efficiency as it warms.
-# Each loss is taken out in turn and the race planned again, at 10 km steps so that the
-# five plans take about a minute (the arrival moves by about 1e-5 from the 2 km mesh).
+# Each loss is taken out in turn and the race planned again, at 20 km steps so that the
+# five plans take well under a minute (the mesh is refined where the check asks).
 
 # %%
 import tomllib
@@ -179,7 +179,7 @@ import tomllib
 losses_path = ROOT / "routes" / "wsc_losses.toml"
 with open(losses_path, "rb") as stream:
     with_losses = tomllib.load(stream)
-with_losses["route"]["step_m"] = 10_000.0
+with_losses["route"]["step_m"] = 20_000.0
 MOTOR_KEYS = {"drive_efficiency": 0.95, "regen_efficiency": 0.80}
 BATTERY_KEYS = ("open_circuit_voltage_v", "internal_resistance_ohm", "max_discharge_power_w", "max_charge_power_w")
 ARRAY_KEYS = ("temperature_coefficient_per_k", "cell_temperature_model", "u0_w_per_m2k", "u1_w_s_per_m3k")
