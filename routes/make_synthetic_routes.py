@@ -224,30 +224,31 @@ def _rolling(x: float, base: float, waves) -> float:
     return base + sum(a * math.sin(2.0 * math.pi * x / length + phase) for a, length, phase in waves)
 
 
-def write_asc_stage() -> None:
-    lines = [
-        "# American Solar Challenge style stage: 300 km of rolling road, 90 km/h with a 60 km/h town",
-        "# from 98 to 101 km. Synthetic (routes/make_synthetic_routes.py); distance only, no coordinates.",
-        "# planner: smoothing_m = 0",
-        "distance_m,elevation_m,speed_limit_kph",
-    ]
-    for i in range(int(round(STAGE_LENGTH_M / STAGE_STEP_M)) + 1):
+def _write_distance_profile(name: str, comments: list[str], length_m: float, elevation_of, limit_of) -> None:
+    """A CSV of distance, elevation and limit every STAGE_STEP_M over ``length_m`` [m]."""
+    lines = [*comments, "# planner: smoothing_m = 0", "distance_m,elevation_m,speed_limit_kph"]
+    for i in range(int(round(length_m / STAGE_STEP_M)) + 1):
         x = i * STAGE_STEP_M
-        town = STAGE_TOWN_M[0] <= x < STAGE_TOWN_M[1]
-        lines.append(f"{x:.1f},{_rolling(x, 300.0, STAGE_WAVES):.3f},{60 if town else 90}")
-    (HERE / "asc_stage.csv").write_text("\n".join(lines) + "\n")
+        lines.append(f"{x:.1f},{elevation_of(x):.3f},{limit_of(x)}")
+    (HERE / name).write_text("\n".join(lines) + "\n")
+
+
+def write_asc_stage() -> None:
+    _write_distance_profile(
+        "asc_stage.csv",
+        ["# American Solar Challenge style stage: 300 km of rolling road, 90 km/h with a 60 km/h town",
+         "# from 98 to 101 km. Synthetic (routes/make_synthetic_routes.py); distance only, no coordinates."],
+        STAGE_LENGTH_M, lambda x: _rolling(x, 300.0, STAGE_WAVES),
+        lambda x: 60 if STAGE_TOWN_M[0] <= x < STAGE_TOWN_M[1] else 90,
+    )
     # the loop starts and ends at the stage's height at its 150 km checkpoint
     start = _rolling(150_000.0, 300.0, STAGE_WAVES)
-    lines = [
-        "# A 40 km optional loop of the stage, leaving and rejoining it at 150 km; 12 m of rise and fall.",
-        "# Synthetic (routes/make_synthetic_routes.py); distance only, no coordinates.",
-        "# planner: smoothing_m = 0",
-        "distance_m,elevation_m,speed_limit_kph",
-    ]
-    for i in range(int(round(LOOP_LENGTH_M / STAGE_STEP_M)) + 1):
-        x = i * STAGE_STEP_M
-        lines.append(f"{x:.1f},{_rolling(x, start, LOOP_WAVES):.3f},90")
-    (HERE / "asc_loop.csv").write_text("\n".join(lines) + "\n")
+    _write_distance_profile(
+        "asc_loop.csv",
+        ["# A 40 km optional loop of the stage, leaving and rejoining it at 150 km; 12 m of rise and fall.",
+         "# Synthetic (routes/make_synthetic_routes.py); distance only, no coordinates."],
+        LOOP_LENGTH_M, lambda x: _rolling(x, start, LOOP_WAVES), lambda x: 90,
+    )
 
 
 def main() -> None:
