@@ -89,28 +89,12 @@ def main(argv=None) -> int:
         return 2
     _, compile_log = breakdown.set_evaluation(args.evaluation, args.cold)
 
-    clock, rounds = breakdown.PhaseClock(), []
-    start, cpu_start = breakdown.now()
-    route = clock.run("route load", load_route, args.survey)
-    scenario = survey_scenario(args.step_m, args.constant_sun_w)
-    saved = breakdown.instrument(clock, rounds)
-    solve_start = time.perf_counter()
     try:
-        plan = planner.solve(scenario, route, quiet=True, step_m=args.step_m)
+        plan, route, run = breakdown.timed_solve(load_route, args.survey, survey_scenario(args.step_m, args.constant_sun_w), args.step_m)
     except planner.PlannerError as error:
         print(f"bench_wsc_survey: no plan: {error}", file=sys.stderr)
         return 1
-    finally:
-        breakdown.restore(saved)
-    total, cpu_total = breakdown.now()
-    total, cpu_total = total - start, cpu_total - cpu_start
-    inner = [p for p in breakdown.PHASES if p not in ("route load", "other")]
-    clock.seconds["other"] = (time.perf_counter() - solve_start) - sum(clock.seconds[p] for p in inner)
-    clock.cpu_seconds["other"] = cpu_total - clock.cpu_seconds["route load"] - sum(clock.cpu_seconds[p] for p in inner)
-    process_s = breakdown.process_age_s()
-
     summary = plan.summary()
-    check = summary.get("resimulation", {})
     print(
         f"WSC 2023 survey: {route.length_m / 1000:,.1f} km, {route.distance_m.size:,} route points; "
         f"step {args.step_m:g} m; "
@@ -118,36 +102,7 @@ def main(argv=None) -> int:
         f"from 2023-10-22 08:30 +09:30, one stretch; evaluation {summary.get('evaluation', '?')} "
         f"({'empty cache' if args.cold else 'cache as found'}).\n"
     )
-    print("| phase | wall time [s] | share | CPU time [s] |\n|---|---:|---:|---:|")
-    print(f"| import | {IMPORT_S:.2f} | | |")
-    for phase in breakdown.PHASES:
-        print(
-            f"| {phase} | {clock.seconds[phase]:.2f} | {clock.seconds[phase] / total:.0%} "
-            f"| {clock.cpu_seconds[phase]:.2f} |"
-        )
-    verdict = "met" if process_s <= TARGET_S else "NOT met"
-    print(f"| **from the start of the solve** | **{total:.2f}** | | {cpu_total:.2f} |")
-    print(f"| **whole process** | **{process_s:.2f}** | target {TARGET_S:g} s: {verdict} | |\n")
-    print(
-        "| IPOPT round | variables | iterations | wall [s] | NLP evaluations [s] | linear solver [s] | status |\n"
-        "|---:|---:|---:|---:|---:|---:|---|"
-    )
-    for index, r in enumerate(rounds):
-        print(
-            f"| {index} | {r['variables']:,} | {r['iterations']} | {r['wall_s']:.2f} | {r['evaluations_s']:.2f} "
-            f"| {r['linear_solver_s']:.2f} | {r['status']} |"
-        )
-    print("\n" + "\n".join(breakdown.breakdown_lines(clock, rounds, compile_log)))
-    print(
-        f"\nResult: {plan.total_time_s / 3600:.3f} h ({plan.total_time_s!r} s), {plan.average_speed_kph:.2f} km/h average, "
-        f"final SOC {plan.final_soc:.4f}; {summary['nodes']:,} nodes after {summary.get('mesh_refinements', 0)} "
-        f"refinement(s), {summary.get('iterations', 0)} IPOPT iterations in all, first guess "
-        f"{summary.get('first_guess', '?')}.\n"
-        f"Re-simulation: time {check.get('resimulation_time_error', float('nan')):.1e}, "
-        f"energy {check.get('resimulation_energy_error', float('nan')):.1e} (of "
-        f"{check.get('energy_throughput_wh', float('nan')):,.0f} Wh throughput); lowest re-simulated SOC "
-        f"{check.get('min_resimulated_soc', float('nan')):.4f}."
-    )
+    print(breakdown.report(plan, run, IMPORT_S, TARGET_S, compile_log))
     return 0
 
 

@@ -43,6 +43,7 @@ from pathlib import Path
 
 import casadi
 
+import planner
 from planner import api as _api
 from planner.ocp import drive as _drive
 
@@ -264,3 +265,65 @@ def breakdown_lines(clock: PhaseClock, rounds: list, compile_log: Path | None) -
         count, seconds = compile_seconds(compile_log)
         lines.append(f"Compiles (empty cache): {count}, {seconds:.2f} s of compiler wall time (inside the NLP build).")
     return lines
+
+
+def timed_solve(load, path, scenario, step_m: float):
+    """Load a route with ``load(path)`` and plan ``scenario`` on it in one stretch, every
+    phase timed.  Returns (plan, route, run); ``run`` holds the phase clock, the IPOPT
+    rounds and the solve's wall and CPU time [s], for :func:`report`.  A planner error
+    propagates (the benchmark says so)."""
+    clock, rounds = PhaseClock(), []
+    start, cpu_start = now()
+    route = clock.run("route load", load, path)
+    saved = instrument(clock, rounds)
+    solve_start = time.perf_counter()
+    try:
+        plan = planner.solve(scenario, route, quiet=True, step_m=step_m)
+    finally:
+        restore(saved)
+    total, cpu_total = now()
+    total, cpu_total = total - start, cpu_total - cpu_start
+    inner = [p for p in PHASES if p not in ("route load", "other")]
+    clock.seconds["other"] = (time.perf_counter() - solve_start) - sum(clock.seconds[p] for p in inner)
+    clock.cpu_seconds["other"] = cpu_total - clock.cpu_seconds["route load"] - sum(clock.cpu_seconds[p] for p in inner)
+    return plan, route, dict(clock=clock, rounds=rounds, total_s=total, cpu_total_s=cpu_total)
+
+
+def report(plan, run: dict, import_s: float, target_s: float, compile_log: Path | None) -> str:
+    """A timed one-stretch solve (:func:`timed_solve`) as Markdown: the phase table with the
+    whole process against ``target_s`` [s], the IPOPT rounds, the IPOPT split and the plan."""
+    clock, rounds, total = run["clock"], run["rounds"], run["total_s"]
+    process_s = process_age_s()
+    lines = ["| phase | wall time [s] | share | CPU time [s] |", "|---|---:|---:|---:|", f"| import | {import_s:.2f} | | |"]
+    for phase in PHASES:
+        lines.append(
+            f"| {phase} | {clock.seconds[phase]:.2f} | {clock.seconds[phase] / total:.0%} | {clock.cpu_seconds[phase]:.2f} |"
+        )
+    verdict = "met" if process_s <= target_s else "NOT met"
+    lines += [
+        f"| **from the start of the solve** | **{total:.2f}** | | {run['cpu_total_s']:.2f} |",
+        f"| **whole process** | **{process_s:.2f}** | target {target_s:g} s: {verdict} | |",
+        "",
+        "| IPOPT round | variables | iterations | wall [s] | NLP evaluations [s] | linear solver [s] | status |",
+        "|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for index, r in enumerate(rounds):
+        lines.append(
+            f"| {index} | {r['variables']:,} | {r['iterations']} | {r['wall_s']:.2f} | {r['evaluations_s']:.2f} "
+            f"| {r['linear_solver_s']:.2f} | {r['status']} |"
+        )
+    lines += [""] + breakdown_lines(clock, rounds, compile_log)
+    summary = plan.summary()
+    check = summary.get("resimulation", {})
+    lines += [
+        "",
+        f"Result: {plan.total_time_s / 3600:.3f} h ({plan.total_time_s!r} s), {plan.average_speed_kph:.2f} km/h average, "
+        f"final SOC {plan.final_soc:.4f}; {summary['nodes']:,} nodes after {summary.get('mesh_refinements', 0)} "
+        f"refinement(s), {summary.get('iterations', 0)} IPOPT iterations in all, first guess "
+        f"{summary.get('first_guess', '?')}.",
+        f"Re-simulation: time {check.get('resimulation_time_error', float('nan')):.1e}, "
+        f"energy {check.get('resimulation_energy_error', float('nan')):.1e} (of "
+        f"{check.get('energy_throughput_wh', float('nan')):,.0f} Wh throughput); lowest re-simulated SOC "
+        f"{check.get('min_resimulated_soc', float('nan')):.4f}.",
+    ]
+    return "\n".join(lines)
