@@ -14,8 +14,8 @@ NLP build
     its derivative functions; with compiled evaluation, the compiles or the cache loads)
 IPOPT
     the solver calls, split by IPOPT's own statistics into the NLP's function evaluations
-    (``t_wall_nlp_*``), the linear solver (IPOPT's ``LinearSystem*`` timers: factorisation,
-    back-solves, scaling) and the rest of IPOPT's algorithm
+    (``t_wall_nlp_*``), the linear solver (IPOPT's ``PDSystemSolverTotal`` timer: MUMPS's
+    factorisations and back-solves) and the rest of IPOPT's algorithm
 verification
     the re-simulation of every phase after every round (``check_race``)
 plan and mesh
@@ -60,8 +60,11 @@ PHASE_OF = {
     (_drive.checks, "check_race"): "verification",
 }
 PHASES = ("route load", "sun tables", "guess", "NLP build", "IPOPT", "verification", "plan and mesh", "other")
-#: IPOPT's timers of the linear solver, as its timing statistics name them.
-LINEAR_TIMERS = ("LinearSystemScaling", "LinearSystemSymbolicFactorization", "LinearSystemFactorization", "LinearSystemBackSolve")
+#: IPOPT's timer of its primal-dual linear systems (MUMPS's analysis, factorisations and
+#: back-solves with their residuals), as its timing statistics name it.  Its
+#: ``LinearSystemFactorization`` timer stays at zero with MUMPS, whose interface does not
+#: report to it: summing the ``LinearSystem*`` timers left the factorisations in "the rest".
+LINEAR_TIMERS = ("PDSystemSolverTotal",)
 
 
 def now() -> tuple[float, float]:
