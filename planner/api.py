@@ -95,6 +95,7 @@ def race_context(scenario: Scenario, route, options: SolveOptions, horizon_s: fl
     ctx = RaceContext.create(scenario, route, model, options.step_m or scenario.route.step_m, horizon_s, options, departure)
     if start is not None:
         ctx.warm_speed = start.warm_speed
+        ctx.warm_layout = start.layout
     return ctx
 
 
@@ -222,7 +223,9 @@ def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=N
         last = horizon_s == horizons[-1]
         ctx = race_context(scenario, route, options, horizon_s, solar_model, wind_model, start)
         cruise = None
-        if ctx.has_events:
+        # a previous plan that finishes a day inside the sun's tables needs no cruise to tell
+        inside = start is not None and start.layout is not None and start.layout.arrival_s + 86400.0 < horizon_s - 3600.0
+        if ctx.has_events and not inside:
             cruise = fastest_cruise(ctx)
             if solar_model is None and cruise.finish_s > horizon_s - 3600.0:
                 # the race takes longer than the sun's tables reach: build them again

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InfeasibleError, InputError, SolverFailure
 from .route import Route
 
 #: A car within this of a control stop's distance is at that stop [m].
@@ -35,6 +35,9 @@ SHORTEST_REST_M = 100.0
 #: A previous plan's speeds, lifted to this share of their median where the car was at
 #: rest (its events), make the warm start's guess [-].
 WARM_FLOOR_SHARE = 0.5
+#: A previous plan's node closer than this to a phase's end is dropped from its mesh (the
+#: car's place, made a node, may fall just beside one) [m].
+NODE_MERGE_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -94,6 +97,88 @@ class OffsetWind(_Offset):
 
 
 @dataclass
+class PreviousLayout:
+    """What a previous plan knows of the rest of a race besides its speeds: its mesh and
+    its order of events from the car's place on.
+
+    Attributes
+    ----------
+    nodes_m : the plan's node distances on the rest of the route, the car's place (0) first [m]
+    events : the plan's events still ahead, as (kind, distance on the rest [m], time since
+        the race start [s]): ``"stop"`` (its arrival), ``"night"`` (the day's close) or
+        ``"night_at_stop"`` (its arrival)
+    arrival_s : the plan's arrival at the finish, since the race start [s]
+    values : the plan's own values along the rest (:class:`PreviousValues`), or None
+    """
+
+    nodes_m: np.ndarray
+    events: list
+    arrival_s: float
+    values: object = None
+
+    @classmethod
+    def of(cls, profile: dict, summary: dict | None, offset_m: float, departure_s: float, route_length_m: float):
+        """The layout of a previous plan (its ``profile.csv`` columns and ``summary.json``)
+        on the rest of the route from ``offset_m`` [m], for a car departing at
+        ``departure_s`` [s]; None when the summary does not tell its events."""
+        if summary is None:
+            return None
+        distance = np.asarray(profile["distance_m"], dtype=float) - offset_m
+        if abs(float(distance[-1]) - (route_length_m - offset_m)) > 1.0:
+            return None  # a plan of another route (or of a race for distance)
+        nodes = np.unique(np.r_[0.0, distance[distance > NODE_MERGE_M]])
+        events = []
+        for entry in summary.get("stops", []):
+            at = float(entry["distance_m"]) - offset_m
+            if at > AT_STOP_M:
+                events.append(("night_at_stop" if entry.get("overnight") else "stop", at, float(entry["arrival_time_s"])))
+        for entry in summary.get("days", []):
+            at, close = float(entry["end_distance_m"]) - offset_m, float(entry["end_time_s"])
+            if entry.get("stopped_at") == "roadside" and at > 0.0 and close > departure_s:
+                events.append(("night", at, close))
+        return cls(nodes, sorted(events, key=lambda e: (e[1], e[2])), float(profile["time_s"][-1]))
+
+    def lay(self, ctx):
+        """(ordering, day ends [m], phases) of the rest of the race on the previous plan's
+        mesh, or None when its events do not fit this race (then the driver lays its own)."""
+        from .ocp.phases import MIN_PHASE_M, Event, Phase, position
+
+        clock = ctx.clock
+        day_of = lambda time_s: next(d for d in range(clock.first_day, clock.first_day + 400) if clock.close_s(d) >= time_s - 1e-6)
+        ordering, nights, day = [], {}, clock.first_day
+        for kind, at, time_s in self.events:
+            if day_of(time_s) != day:
+                return None  # the clock moved the events onto other days
+            stop = None
+            if kind != "night":
+                matches = [k for k, spec in enumerate(ctx.stops) if abs(spec.distance_m - at) <= 1.0]
+                if len(matches) != 1:
+                    return None
+                stop = matches[0]
+            else:
+                nights[day] = at
+            ordering.append(Event(kind, day, stop))
+            day += kind != "stop"
+        if sorted(e.stop for e in ordering if e.stop is not None) != list(range(len(ctx.stops))):
+            return None
+        if ctx.clock.window_s is None and nights:
+            return None
+        events = [Event("start", clock.first_day)] + ordering + [Event("finish", day)]
+        phases, day = [], clock.first_day
+        for a, b in zip(events[:-1], events[1:]):
+            s0, s1 = position(ctx, a, nights), position(ctx, b, nights)
+            if s1 - s0 < MIN_PHASE_M + 1.0 and ("night" in (a.kind, b.kind)):
+                return None  # a day end pressed to its shortest: the ordering is the driver's to choose
+            inside = self.nodes_m[(self.nodes_m > s0 + NODE_MERGE_M) & (self.nodes_m < s1 - NODE_MERGE_M)]
+            if inside.size < 2:
+                return None
+            nodes = np.r_[s0, inside, s1]
+            phases.append(Phase(a, b, day, (nodes - s0) / (s1 - s0)))
+            day += b.kind in ("night", "night_at_stop")
+        return tuple(ordering), nights, phases
+
+
+@dataclass
 class MidRaceStart:
     """How the rest of a race starts (:func:`planner.api.race_context`'s ``start``).
 
@@ -103,12 +188,14 @@ class MidRaceStart:
     offset_m : where the rest of the route begins on it [m]
     departure_s : when the car departs, since the race start [s]
     warm_speed : a previous plan's speed along the rest of the route, [m] -> [m s^-1], or None
+    layout : a previous plan's mesh and order of events (:class:`PreviousLayout`), or None
     """
 
     full_route: Route
     offset_m: float
     departure_s: float
     warm_speed: object = None
+    layout: PreviousLayout | None = None
 
     def models(self, scenario, horizon_s: float):
         """The whole route's sun and wind, read on the rest of it."""
@@ -274,6 +361,60 @@ def warm_speed_function(profile: dict[str, np.ndarray], offset_m: float):
     return lambda s: np.maximum(np.interp(np.asarray(s, dtype=float) + offset_m, distance, speed), least)
 
 
+class PreviousValues:
+    """A previous plan's own values along the rest of the route, phase by phase (a warm
+    start's primal guess): speed, time, energy and the forces held from each node on,
+    interpolated in distance within the plan's phase that holds the nodes, its clock and
+    battery moved to the phase's start (a car late or short of charge).
+
+    Parameters
+    ----------
+    profile : the plan's ``profile.csv`` columns (:func:`read_previous_plan`)
+    offset_m : where the rest of the route begins on the whole route [m]
+    capacity_j : the battery's capacity [J]
+    """
+
+    FORCES = {"drive": "motor_drive_force_n", "regen": "regen_force_n", "brake": "brake_force_n"}
+
+    def __init__(self, profile: dict, offset_m: float, capacity_j: float):
+        distance = np.asarray(profile["distance_m"], dtype=float) - offset_m
+        energy = profile["battery_energy_wh"] * 3600.0 if "battery_energy_wh" in profile else profile["soc"] * capacity_j
+        columns = {"speed": profile["speed_mps"], "time": profile["time_s"], "energy": energy}
+        columns.update({name: profile.get(column, profile.get("drive_force_n") if name == "drive" else None) for name, column in self.FORCES.items()})
+        self.length_m = float(distance[-1])
+        cuts = np.flatnonzero(np.diff(distance) == 0.0) + 1
+        edges = np.r_[0, cuts, distance.size]
+        self.phases = [
+            (distance[a:b], {name: np.asarray(values, dtype=float)[a:b] for name, values in columns.items() if values is not None})
+            for a, b in zip(edges[:-1], edges[1:])
+            if b - a > 1
+        ]
+
+    def __call__(self, nodes_m, time_s: float, energy_j: float) -> dict:
+        nodes = np.asarray(nodes_m, dtype=float)
+        middle = 0.5 * (nodes[0] + nodes[-1])
+        distance, columns = min(self.phases, key=lambda phase: max(phase[0][0] - middle, middle - phase[0][-1], 0.0))
+        # read on the plan's phase stretched onto this one (a day's end moves); the first
+        # phase from the car's place, the others from their event
+        low, high = (float(nodes[0]) if nodes[0] < NODE_MERGE_M else float(distance[0])), float(distance[-1])
+        stretch = 1.0
+        if high > low:
+            stretch = float(nodes[-1] - nodes[0]) / (high - low)  # at the plan's speeds, time and energy go as the length
+            nodes = low + (nodes - nodes[0]) / stretch
+        at = lambda name: np.interp(nodes, distance, columns[name])
+        time, energy = at("time"), at("energy")
+        values = {"speed": np.maximum(at("speed"), 0.0), "time": time_s + stretch * (time - time[0])}
+        # a battery fuller or emptier than planned: the difference spent evenly over the rest of the route
+        rest = max(self.length_m - float(nodes_m[0]), 1.0)
+        taper = np.clip((self.length_m - np.asarray(nodes_m, dtype=float)) / rest, 0.0, 1.0)
+        values["energy"] = energy[0] + stretch * (energy - energy[0]) + (energy_j - energy[0]) * taper
+        # each node holds the force of the plan's interval its own interval's middle lies in
+        middles = np.r_[0.5 * (nodes[1:] + nodes[:-1]), nodes[-1]]
+        left = np.clip(np.searchsorted(distance, middles, side="right") - 1, 0, distance.size - 1)
+        values["held"] = {name: np.maximum(columns[name][left], 0.0) for name in self.FORCES if name in columns}
+        return values
+
+
 def departure(scenario, route: Route, state: CarState, since_s: float, summary: dict | None = None) -> Departure:
     """When the car leaves and with what battery: the rest of the stop it is at, the wait
     for the driving window, the charge collected meanwhile (see the module docstring)."""
@@ -342,6 +483,15 @@ def shift_plan(plan, offset_m: float) -> None:
         entry["end_distance_m"] += offset_m
 
 
+def _layout_use(layout, plan, fallback) -> str:
+    """How the re-plan used the previous plan's mesh and ordering, in words."""
+    if layout is None:
+        return "none"
+    if fallback is not None:
+        return f"not used: the solve on it failed ({fallback}); laid anew"
+    return "used" if plan.summary_extra.get("mesh_from_previous_plan") else "not used: its events do not fit the state; laid anew"
+
+
 def replan(scenario, state: CarState, route: Route | None = None, options=None, previous=None, reporter=None):
     """The optimal rest of a race from the car's state.
 
@@ -377,9 +527,22 @@ def replan(scenario, state: CarState, route: Route | None = None, options=None, 
     dep = departure(scenario, route, state, since, summary)
     rest = rest_of_route(route, state.distance_m)
     rest_scenario = rest_of_scenario(scenario, state, dep)
-    warm = None if profile is None else warm_speed_function(profile, state.distance_m)
-    start = MidRaceStart(route, state.distance_m, dep.time_s, warm)
-    plan = _solve_route(rest_scenario, rest, options, start=start, reporter=reporter)
+    warm = layout = None
+    if profile is not None:
+        warm = warm_speed_function(profile, state.distance_m)
+        layout = PreviousLayout.of(profile, summary, state.distance_m, dep.time_s, route.length_m)
+        if layout is not None:
+            layout.values = PreviousValues(profile, state.distance_m, scenario.battery.capacity_j)
+    start = MidRaceStart(route, state.distance_m, dep.time_s, warm, layout)
+    fallback = None
+    try:
+        plan = _solve_route(rest_scenario, rest, options, start=start, reporter=reporter)
+    except (InfeasibleError, SolverFailure) as failure:
+        if layout is None:
+            raise
+        # the previous plan's mesh and ordering did not serve: the driver lays its own
+        fallback = str(failure)
+        plan = _solve_route(rest_scenario, rest, options, start=replace(start, layout=None), reporter=reporter)
     shift_plan(plan, state.distance_m)
     annotate_plan(plan, scenario, route)
     arrival = float(plan.time_s[-1])
@@ -399,6 +562,7 @@ def replan(scenario, state: CarState, route: Route | None = None, options=None, 
                 "departure_clock": (scenario.race.start + _dt.timedelta(seconds=dep.time_s)).isoformat(timespec="seconds"),
                 "departure_soc": dep.energy_j / scenario.battery.capacity_j,
                 "warm_start": previous is not None,
+                "previous_layout": _layout_use(layout, plan, fallback),
             },
             "arrival_time_s": arrival,
             "remaining_time_s": arrival - since,

@@ -186,6 +186,7 @@ class FirstGuess:
     scales: Scales
     tentative: InfeasibleError | None
     name: str
+    phases: list | None = None
 
 
 #: IPOPT's options for a start from a previous optimum, primal and dual: its point and
@@ -320,6 +321,15 @@ def first_guess(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
     :func:`fastest_cruise` where the caller has it already."""
     step = min(ctx.step_m, 200.0)
     check_climbable(ctx.model, ctx.stretch(np.linspace(0.0, ctx.length_m, max(3, int(ctx.length_m / step) + 1))), ctx.min_speed_mps)
+    laid = ctx.warm_layout.lay(ctx) if ctx.warm_layout is not None and ctx.warm_speed is not None else None
+    if laid is not None:
+        # a re-plan: the previous plan's ordering and mesh, from its own values
+        ordering, nights, phases = laid
+        start = Start("previous plan", ctx.warm_speed, shaped=False, values_at=ctx.warm_layout.values)
+        guesses = guess_phases(ctx, phases, dict(nights), start, transcription)
+        driving = sum(float(g.values["time"][-1] - g.values["time"][0]) for g in guesses)
+        scales = _scales(ctx, np.concatenate([g.nodes_m for g in guesses]), driving)
+        return FirstGuess(ordering, nights, [start], scales, None, start.name, phases)
     if ctx.has_events:
         cruise = cruise or fastest_cruise(ctx)
         start = Start(f"cruise at {cruise.speed_mps * 3.6:.1f} km/h", lambda s, c=cruise.speed_mps: np.full(np.shape(s), c))
@@ -366,8 +376,11 @@ def solve_mesh(ctx, ordering, phases, nights, starts, transcription, scales, run
     push = BOUND_PUSH if any(p.movable for p in phases) else None
     cache = getattr(ctx.options, "solvers", None)
     options = ipopt_options(ctx.options.quiet, limits[0], solver_options.tolerance, limits[1], push)
+    laid_options = options
     for start in starts:
         clock = _time.perf_counter()
+        # a previous plan's own values (a re-plan): IPOPT starts at them, barrier small
+        options = dict(laid_options, **WARM_START_IPOPT) if start.values_at is not None else laid_options
         guessed_nights = dict(nights)
         guesses = guess_phases(ctx, phases, guessed_nights, start, transcription)
         builder = mesh = optimum = None
@@ -488,7 +501,7 @@ def search_orderings(ctx: RaceContext, options: SolveOptions, transcription, fir
     ordering, nights, starts = first.ordering, dict(first.nights), first.starts
     seen, history, solutions, remeshed = {}, [], [], None
     for _ in range(options.max_orderings):
-        phases = phases_of(ctx, ordering, nights)
+        phases = first.phases if first.phases is not None and not history else phases_of(ctx, ordering, nights)
         solution = solve_mesh(ctx, ordering, phases, nights, starts, transcription, first.scales, run)
         if not run.first_solve_s and solution is not None:
             run.first_solve_s = solution.seconds
@@ -710,6 +723,7 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
             "floor_reserve_wh": reserve_j / J_PER_WH,
             "attempts": run.attempts,
             "first_guess": solution.start if not ctx.has_events else first.name,
+            "mesh_from_previous_plan": first.phases is not None,
             "solver_status": solution.status,
             "resimulation": checks.report(plans, check),
             "objective": ctx.scenario.race.objective,

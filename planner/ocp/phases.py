@@ -408,6 +408,9 @@ class RaceContext:
     options : the driver's :class:`planner.ocp.drive.SolveOptions`
     warm_speed : a previous plan's speed as a function of distance on this route
         [m] -> [m s^-1], tried as the first start (a re-plan), or None
+    warm_layout : a previous plan's mesh, ordering and values (a re-plan's
+        :class:`planner.replan.PreviousLayout`: ``lay(ctx)`` gives (ordering, day ends [m],
+        phases) or None when they do not fit; ``values`` its primal guess), or None
     reporter : called as ``reporter(stage, **facts)`` at each stage of the solve
         (:class:`planner.progress.ProgressReporter`), or None
     """
@@ -431,6 +434,7 @@ class RaceContext:
     end_s: float | None = None
     options: object = None
     warm_speed: object = None
+    warm_layout: object = None
     reporter: object = None
     _splines: RouteSplines | None = field(default=None, repr=False)
 
