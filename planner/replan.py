@@ -19,6 +19,7 @@ The plan's distances are shifted back onto the whole route.
 
 from __future__ import annotations
 
+import copy
 import datetime as _dt
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -35,6 +36,10 @@ SHORTEST_REST_M = 100.0
 #: A previous plan's speeds, lifted to this share of their median where the car was at
 #: rest (its events), make the warm start's guess [-].
 WARM_FLOOR_SHARE = 0.5
+#: Whole-route sun and wind models kept for the next re-plan of the same race [-].
+MODELS_KEPT = 2
+#: (key, route, (solar, wind)), newest first.
+_WHOLE_ROUTE_MODELS: list = []
 #: A previous plan's node closer than this to a phase's end is dropped from its mesh (the
 #: car's place, made a node, may fall just beside one) [m].
 NODE_MERGE_M = 1.0
@@ -198,10 +203,19 @@ class MidRaceStart:
     layout: PreviousLayout | None = None
 
     def models(self, scenario, horizon_s: float):
-        """The whole route's sun and wind, read on the rest of it."""
+        """The whole route's sun and wind, read on the rest of it (built once a process
+        for the same sun, air, route and reach: successive re-plans of a race share them)."""
         from .api import models_for
 
-        solar, wind = models_for(scenario, self.full_route, horizon_s)
+        key = (copy.deepcopy(scenario.solar), copy.deepcopy(scenario.environment), scenario.race.start, scenario.race.stationary_tilt_deg, float(horizon_s))
+        for entry_key, route, models in _WHOLE_ROUTE_MODELS:
+            if route is self.full_route and entry_key == key:
+                break
+        else:
+            models = models_for(scenario, self.full_route, horizon_s)
+            _WHOLE_ROUTE_MODELS.insert(0, (key, self.full_route, models))
+            del _WHOLE_ROUTE_MODELS[MODELS_KEPT:]
+        solar, wind = models
         return OffsetSolar(solar, self.offset_m), OffsetWind(wind, self.offset_m)
 
 

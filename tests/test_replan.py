@@ -210,3 +210,82 @@ def test_replan_bad_input_is_exit_2_with_one_sentence(arguments, words, tmp_path
     assert code == 2
     assert len(error) == 1 and words in error[0] and "Traceback" not in error[0]
     assert not (tmp_path / "out" / "profile.csv").exists()
+
+
+# ---- warm-started from a previous plan -------------------------------------------------------
+def _warm_facts(rest):
+    replanned = rest.summary()["replan"]
+    return replanned["warm_start"], replanned["previous_layout"]
+
+
+@pytest.mark.slow
+def test_warm_replan_in_days_keeps_the_optimal_arrival(two_days):
+    """Warm-started from the plan itself (its mesh, its stops and nights still ahead, its
+    own values): from the first day's driving, half-way through the stop and from the
+    second day, the same arrival as the plan within 0.05 % of the remaining time, on the
+    plan's own nodes from the car's place on (split further where the rest's check asks).  Catches a warm start that drops or shifts
+    an event still ahead (a stop on the wrong day, a night at the wrong distance), lays
+    the rest on nodes other than the plan's, or hands back a plan the optimum would move."""
+    race, plan = two_days
+    n = plan.distance_m.size
+    stop = plan.stops[0]
+    capacity = plan.capacity_j
+    for k in (n // 6, int(0.8 * n)):
+        rest = race.replan(plan.distance_m[k] / 1000.0, plan.soc[k], clock_at(race, plan.time_s[k]), speed_kph=plan.speed_mps[k] * 3.6, previous=plan)
+        assert _warm_facts(rest) == (True, "used")
+        # the plan's nodes from the car's place on (the check may split some further; a
+        # day's end solved again moves its phase's nodes by millimetres)
+        nodes = np.unique(rest.distance_m)
+        assert np.all(np.min(np.abs(np.unique(plan.distance_m[k:])[:, None] - nodes[None, :]), axis=1) <= 0.01)
+        assert_same_arrival(plan, rest, float(plan.time_s[k]))
+        forward_check(rest, race)
+    arrival = int(np.flatnonzero(np.isclose(plan.distance_m, stop.distance_m))[0])
+    half = 0.5 * (stop.arrival_time_s + stop.departure_time_s)
+    energy = min(plan.energy_j[arrival] + SUN_W * (half - stop.arrival_time_s), capacity)
+    rest = race.replan(stop.distance_m / 1000.0, energy / capacity, clock_at(race, half), served_minutes=(half - stop.arrival_time_s) / 60.0, previous=plan)
+    assert _warm_facts(rest) == (True, "used")
+    assert rest.time_s[0] == pytest.approx(stop.departure_time_s, abs=1e-3)
+    assert_same_arrival(plan, rest, half)
+    forward_check(rest, race)
+
+
+@pytest.mark.slow
+def test_perturbed_warm_replan_arrives_as_the_cold_one(two_days, tmp_path):
+    """From the first day's driving with the battery 5 points lower and the clock two
+    minutes later than planned: the re-plan warm-started from the plan (in the process
+    and from its folder) arrives when the cold re-plan does, within 0.5 % of the
+    remaining driving time (the two solve on different meshes), while the stale plan
+    arrives two minutes earlier than both.  Catches a warm path that returns the
+    previous plan (or its guess) instead of the optimum from the car's actual state."""
+    race, plan = two_days
+    plan.write(tmp_path / "plan", plot=False)
+    k = plan.distance_m.size // 5
+    at = dict(
+        at_km=plan.distance_m[k] / 1000.0, soc=plan.soc[k] - 0.05, clock=clock_at(race, plan.time_s[k] + 120.0), speed_kph=plan.speed_mps[k] * 3.6
+    )
+    cold = race.replan(**at)
+    forward_check(cold, race)
+    tolerance = 5e-3 * cold.summary()["driving_time_s"]
+    for previous in (plan, tmp_path / "plan"):
+        warm = race.replan(**at, previous=previous)
+        assert _warm_facts(warm)[0] is True
+        forward_check(warm, race)
+        print(f"\nperturbed: warm {warm.time_s[-1]:.2f} s, cold {cold.time_s[-1]:.2f} s, plan {plan.time_s[-1]:.2f} s, tolerance {tolerance:.2f} s")
+        assert abs(float(warm.time_s[-1]) - float(cold.time_s[-1])) <= tolerance
+        assert warm.soc[0] == pytest.approx(at["soc"], abs=1e-9)
+        assert float(warm.time_s[-1]) - float(plan.time_s[-1]) > max(60.0, 2.0 * tolerance)
+
+
+def test_warm_replan_without_a_summary_lays_its_own_mesh(two_days, tmp_path):
+    """A previous plan's folder without summary.json (its events unknown): the re-plan
+    still starts from its speeds but lays its own mesh and ordering, and says so; the
+    rest of the race keeps the plan's arrival.  Catches a layout guessed from the
+    profile alone (a stop or night missed)."""
+    race, plan = two_days
+    plan.write(tmp_path / "plan", plot=False)
+    (tmp_path / "plan" / "summary.json").unlink()
+    k = int(0.8 * plan.distance_m.size)
+    rest = race.replan(plan.distance_m[k] / 1000.0, plan.soc[k], clock_at(race, plan.time_s[k]), speed_kph=plan.speed_mps[k] * 3.6, previous=tmp_path / "plan")
+    assert _warm_facts(rest) == (True, "none")
+    assert_same_arrival(plan, rest, float(plan.time_s[k]))
+    forward_check(rest, race)
