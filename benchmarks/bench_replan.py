@@ -6,7 +6,8 @@ optimality says the arrival must not move), and a perturbed one, the realistic r
 case (the battery ``--soc-drop`` lower, the clock ``--late-min`` later than planned).
 Each state is re-planned cold (from the first guesses), warm from the plan in the process
 (``Race.replan(previous=plan)``) and warm from the plan's folder (``--from``), and the
-script prints the wall times, where they went, the IPOPT iterations and the arrivals.
+script prints the re-plans' wall times (without writing their folders), where they went,
+the IPOPT iterations and the arrivals.
 
     python benchmarks/bench_replan.py [--scenario routes/wsc.toml] [--share 0.5]
 
@@ -107,8 +108,8 @@ def main() -> None:
     plan.write(folder / "plan", plot=False)
     stage_names = ("tables", "cruise", "guess", "nlp", "build", "ipopt", "check", "output")
     print(f"from km {own['at_km']:.1f}, SOC {own['soc']:.3f}, {own['clock'].isoformat()}, {own['speed_kph']:.1f} km/h; "
-          f"perturbed: SOC {args.soc_drop:+.3f} lower, {args.late_min:g} min late")
-    print("state      start   wall [s] iterations nodes orderings refinements layout  arrival vs plan  "
+          f"perturbed: SOC {args.soc_drop:.3f} lower, {args.late_min:g} min late")
+    print("state      start   re-plan [s] iterations nodes orderings refinements layout  arrival vs plan  "
           + " ".join(f"{name:>6}" for name in stage_names) + "  other")
     for state_name, at in (("plan's", own), ("perturbed", perturbed)):
         arrivals = {}
@@ -120,13 +121,14 @@ def main() -> None:
                 return rest, time.perf_counter() - start
 
             (rest, writing), wall, stages = measured(run)
+            wall -= writing  # the re-plan itself; its folder's writing is the output column
             stages["output"] = writing
             summary = rest.summary()
             arrivals[name] = float(rest.time_s[-1])
             deviation = (float(rest.time_s[-1]) - float(plan.time_s[-1])) / remaining
-            other = wall - sum(stages.get(stage, 0.0) for stage in stage_names)
+            other = wall - sum(stages.get(stage, 0.0) for stage in stage_names[:-1])
             layout = "yes" if summary["replan"]["previous_layout"] == "used" else "no"
-            print(f"{state_name:<10} {name:<7} {wall:8.2f} {summary['iterations']:10d} {rest.distance_m.size:5d} "
+            print(f"{state_name:<10} {name:<7} {wall:11.2f} {summary['iterations']:10d} {rest.distance_m.size:5d} "
                   f"{summary.get('ordering_iterations', 1):9d} {summary['mesh_refinements']:11d} {layout:>6} {deviation:+16.2e}  "
                   + " ".join(f"{stages.get(stage, 0.0):6.2f}" for stage in stage_names) + f" {other:6.2f}")
         spread = max(arrivals.values()) - min(arrivals.values())

@@ -15,6 +15,13 @@ the route, departing from the car's state:
   takes no more than its ceiling), and the car departs from rest.
 
 The plan's distances are shifted back onto the whole route.
+
+Warm-started from a previous plan, the rest is laid on what that plan knows: its nodes
+from the car's place on (the place made a node), its stops and nights still ahead in
+their order, and its own speeds, clocks, battery and interval forces as IPOPT's starting
+point (its clock and battery moved to the car's), with the barrier started small.  The
+driver then goes on as on any race: an ordering the solution presses away from is
+searched further, and the check refines the mesh where the rest's re-simulation asks.
 """
 
 from __future__ import annotations
@@ -129,8 +136,12 @@ class PreviousLayout:
         if summary is None:
             return None
         distance = np.asarray(profile["distance_m"], dtype=float) - offset_m
-        if abs(float(distance[-1]) - (route_length_m - offset_m)) > 1.0:
-            return None  # a plan of another route (or of a race for distance)
+        if abs(float(distance[-1]) - (route_length_m - offset_m)) > 1.0 or float(distance[0]) > NODE_MERGE_M:
+            return None  # a plan of another route, of a race for distance, or from beyond the car
+        if summary.get("interleaved_midpoints"):
+            # a Hermite-Simpson plan's rows alternate node and midpoint within each phase
+            edges = np.r_[0, np.flatnonzero(np.diff(distance) == 0.0) + 1, distance.size]
+            distance = np.concatenate([distance[a:b:2] for a, b in zip(edges[:-1], edges[1:])])
         nodes = np.unique(np.r_[0.0, distance[distance > NODE_MERGE_M]])
         events = []
         for entry in summary.get("stops", []):
@@ -148,6 +159,8 @@ class PreviousLayout:
         mesh, or None when its events do not fit this race (then the driver lays its own)."""
         from .ocp.phases import MIN_PHASE_M, Event, Phase, position
 
+        if ctx.end_s is not None:
+            return None  # a race for distance ends where the clock says, not at the finish
         clock = ctx.clock
         day_of = lambda time_s: next(d for d in range(clock.first_day, clock.first_day + 400) if clock.close_s(d) >= time_s - 1e-6)
         ordering, nights, day = [], {}, clock.first_day
@@ -377,7 +390,7 @@ def warm_speed_function(profile: dict[str, np.ndarray], offset_m: float):
 
 class PreviousValues:
     """A previous plan's own values along the rest of the route, phase by phase (a warm
-    start's primal guess): speed, time, energy and the forces held from each node on,
+    start's primal guess): speed, time, energy and the forces,
     interpolated in distance within the plan's phase that holds the nodes, its clock and
     battery moved to the phase's start (a car late or short of charge).
 
@@ -386,11 +399,14 @@ class PreviousValues:
     profile : the plan's ``profile.csv`` columns (:func:`read_previous_plan`)
     offset_m : where the rest of the route begins on the whole route [m]
     capacity_j : the battery's capacity [J]
+    midpoints : the plan's rows alternate nodes and interval middles (Hermite-Simpson), its
+        forces the nodes' own; otherwise each row's force is held over the interval it starts
     """
 
     FORCES = {"drive": "motor_drive_force_n", "regen": "regen_force_n", "brake": "brake_force_n"}
 
-    def __init__(self, profile: dict, offset_m: float, capacity_j: float):
+    def __init__(self, profile: dict, offset_m: float, capacity_j: float, midpoints: bool = False):
+        self.midpoints = bool(midpoints)
         distance = np.asarray(profile["distance_m"], dtype=float) - offset_m
         energy = profile["battery_energy_wh"] * 3600.0 if "battery_energy_wh" in profile else profile["soc"] * capacity_j
         columns = {"speed": profile["speed_mps"], "time": profile["time_s"], "energy": energy}
@@ -422,10 +438,18 @@ class PreviousValues:
         rest = max(self.length_m - float(nodes_m[0]), 1.0)
         taper = np.clip((self.length_m - np.asarray(nodes_m, dtype=float)) / rest, 0.0, 1.0)
         values["energy"] = energy[0] + stretch * (energy - energy[0]) + (energy_j - energy[0]) * taper
-        # each node holds the force of the plan's interval its own interval's middle lies in
-        middles = np.r_[0.5 * (nodes[1:] + nodes[:-1]), nodes[-1]]
-        left = np.clip(np.searchsorted(distance, middles, side="right") - 1, 0, distance.size - 1)
-        values["held"] = {name: np.maximum(columns[name][left], 0.0) for name in self.FORCES if name in columns}
+        middles = 0.5 * (nodes[1:] + nodes[:-1])
+        forces = [name for name in self.FORCES if name in columns]
+        if self.midpoints:
+            # Hermite-Simpson: the forces at the nodes and at the intervals' middles (rows of their own)
+            values["controls"] = {name: np.maximum(at(name), 0.0) for name in forces}
+            values["controls"].update({f"{name}_mid": np.maximum(np.interp(middles, distance, columns[name]), 0.0) for name in forces})
+            values["controls"]["speed_mid"] = np.maximum(np.interp(middles, distance, columns["speed"]), 0.0)
+        else:
+            # each interval holds the force of the plan's interval its middle lies in (a node
+            # laid by tau may land a hair before the plan's own)
+            left = np.clip(np.searchsorted(distance, middles, side="right") - 1, 0, distance.size - 1)
+            values["controls"] = {name: np.maximum(columns[name][left], 0.0) for name in forces}
         return values
 
 
@@ -515,8 +539,13 @@ def replan(scenario, state: CarState, route: Route | None = None, options=None, 
     state : :class:`CarState`, where the car is
     route : the whole route (loaded from the scenario when None)
     options : :class:`planner.ocp.drive.SolveOptions`
-    previous : a previous plan's folder (its ``profile.csv`` warm-starts the solve), or
-        ``(profile columns, summary)`` as :func:`read_previous_plan` gives them, or None
+    previous : a previous plan's folder, or ``(profile columns, summary)`` as
+        :func:`read_previous_plan` gives them, or None.  Its ``profile.csv`` speeds are the
+        first start; with its ``summary.json`` (the stops and nights) the rest is laid on
+        its nodes from the car's place on, in its order of events, and IPOPT starts at its
+        own values (:class:`PreviousLayout`, :class:`PreviousValues`); should that solve
+        fail, the driver lays its own mesh and ordering (the summary's ``previous_layout``
+        says which)
     reporter : told of each stage of the solve, or None
 
     Returns
@@ -546,7 +575,8 @@ def replan(scenario, state: CarState, route: Route | None = None, options=None, 
         warm = warm_speed_function(profile, state.distance_m)
         layout = PreviousLayout.of(profile, summary, state.distance_m, dep.time_s, route.length_m)
         if layout is not None:
-            layout.values = PreviousValues(profile, state.distance_m, scenario.battery.capacity_j)
+            midpoints = bool(summary.get("interleaved_midpoints"))
+            layout.values = PreviousValues(profile, state.distance_m, scenario.battery.capacity_j, midpoints)
     start = MidRaceStart(route, state.distance_m, dep.time_s, warm, layout)
     fallback = None
     try:

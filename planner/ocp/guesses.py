@@ -44,8 +44,8 @@ class Start:
     warm : start from the last optimum of the mesh's built solver, primal and dual,
         where there is one (the speeds then serve only to lay the NLP)
     values_at : ``values_at(nodes [m], start time [s], start energy [J])`` gives a phase's
-        speed, time and energy at the nodes and ``held`` forces (each node's from it on)
-        [m s^-1], [s], [J], [N] of a previous plan (a re-plan), taken as they are; or None
+        speed, time and energy at the nodes [m s^-1], [s], [J] and ``controls`` by the
+        transcription's names [N] of a previous plan (a re-plan), taken as they are; or None
     """
 
     name: str
@@ -100,10 +100,10 @@ def guess_phase(ctx: RaceContext, phase, index: int, count: int, s0: float, s1: 
     boundary = phase_boundary(ctx, index, count, time_s, energy_j)
     if start.values_at is not None:
         values = start.values_at(nodes, boundary.start_time_s, energy_j)
-        held = values.pop("held")
+        given = values.pop("controls")
         controls = transcription.control_guess(ctx.model, stretch, values["speed"], values["time"])
-        # interval forces (the trapezoidal rule's) are the plan's own; node forces are laid from the speeds
-        values.update({name: held[name][:-1] if name in held and control.size == nodes.size - 1 else control for name, control in controls.items()})
+        # the plan's own controls where they are this transcription's; the others laid from the speeds
+        values.update({name: given[name] if name in given and given[name].size == control.size else control for name, control in controls.items()})
         values["energy"] = np.clip(values["energy"], ctx.min_energy_j, ctx.max_energy_j)
         return nodes, values
     wished = np.asarray(start.speed_at(nodes), dtype=float)
