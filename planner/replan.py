@@ -165,8 +165,8 @@ class PreviousLayout:
         day_of = lambda time_s: next(d for d in range(clock.first_day, clock.first_day + 400) if clock.close_s(d) >= time_s - 1e-6)
         ordering, nights, day = [], {}, clock.first_day
         for kind, at, time_s in self.events:
-            if day_of(time_s) != day:
-                return None  # the clock moved the events onto other days
+            if time_s <= clock.since_s or day_of(time_s) != day:
+                return None  # the car's clock is past the event's, or puts it on another day
             stop = None
             if kind != "night":
                 matches = [k for k, spec in enumerate(ctx.stops) if abs(spec.distance_m - at) <= 1.0]
