@@ -289,3 +289,21 @@ def test_warm_replan_without_a_summary_lays_its_own_mesh(two_days, tmp_path):
     assert _warm_facts(rest) == (True, "none")
     assert_same_arrival(plan, rest, float(plan.time_s[k]))
     forward_check(rest, race)
+
+
+@pytest.mark.slow
+def test_warm_replan_a_day_late_lays_its_own_ordering(two_days):
+    """A car whose clock is past the day's window (it waits for the next morning): the
+    previous plan's stop and night fall on the day before, so its layout is refused (not
+    laid a day off, where the solve cannot meet the clock) and the rest, laid by the
+    driver, arrives as the cold re-plan does within 0.05 % of the remaining time."""
+    race, plan = two_days
+    k = 20
+    at = dict(at_km=plan.distance_m[k] / 1000.0, soc=plan.soc[k], clock=clock_at(race, plan.time_s[k] + 1500.0))
+    cold = race.replan(**at)
+    warm = race.replan(**at, previous=plan)
+    assert _warm_facts(warm)[1].startswith("not used: its events do not fit")
+    remaining = float(cold.time_s[-1]) - float(plan.time_s[k] + 1500.0)
+    assert abs(float(warm.time_s[-1]) - float(cold.time_s[-1])) <= OPTIMALITY_TOLERANCE * remaining
+    forward_check(cold, race)
+    forward_check(warm, race)
