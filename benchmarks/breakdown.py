@@ -5,7 +5,7 @@ the driver calls them, and ``casadi.nlpsol`` are wrapped for the run; no planner
 changed).  Nested calls count for the innermost phase only:
 
 sun tables
-    ``planner.api.models_for``: the clear-sky grid (pvlib) and its splines
+    ``planner.environment.models_for``: the clear-sky grid (pvlib) and its splines
 guess
     the first guesses (cruise-speed search, the dynamic-programming guess where it
     applies) and each start's phase guesses (``first_guess``, ``guess_phases``)
@@ -44,12 +44,12 @@ from pathlib import Path
 import casadi
 
 import planner
-from planner import api as _api
+from planner import environment as _environment
 from planner.ocp import drive as _drive
 
 #: (module, name) of each timed step, as the module that calls it sees it, and its phase.
 PHASE_OF = {
-    (_api, "models_for"): "sun tables",
+    (_environment, "models_for"): "sun tables",
     (_drive, "first_guess"): "guess",
     (_drive, "guess_phases"): "guess",
     (_drive, "build_race_nlp"): "NLP build",

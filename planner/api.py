@@ -13,12 +13,14 @@ holds a scenario and its route, and hands them to the one optimal-control core
 from __future__ import annotations
 
 import copy
+import datetime as _dt
 import math
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from .environment import race_context
 from .errors import InfeasibleError, InputError, SolverFailure
 from .farthest import cut_scenario, farthest_by_deadline
 from .loops import plan_with_loops
@@ -26,15 +28,16 @@ from .ocp.drive import SolveOptions, fastest_cruise, solve_context
 from .ocp.check import check_race
 from .ocp.solution import split_phases
 from .ocp.guesses import CruiseRun
-from .ocp.phases import RaceClock, RaceContext
+from .ocp.phases import RaceClock
 from .limits import top_speed_bound_mps
 from .plan import Plan
-from .problem import VehicleModel
-from .route import load_builtin_route, load_route
+from .replan import (
+    CarState, MidRaceStart, PreviousLayout, PreviousValues, check_state, departure, layout_use, read_previous_plan,
+    rest_of_route, rest_of_scenario, shift_plan, warm_speed_function,
+)
+from .route import Route, load_builtin_route, load_route
 from .scenario import Scenario, load_scenario, scenario_from_dict
-from .solar import make_solar_model
 from .timezones import solve_on_local_clock
-from .wind import make_wind_model
 
 #: Speed whose arrival time the clear sky's tables cover first [m s^-1] (36 km/h) ...
 HORIZON_SPEED_MPS = 10.0
@@ -52,14 +55,6 @@ def load_route_for(scenario: Scenario):
     return load_route(config.file, smoothing_m=config.smoothing_m)
 
 
-def models_for(scenario: Scenario, route, horizon_s: float):
-    """The solar and wind models of a scenario on a route, the sun tabulated to ``horizon_s`` [s]."""
-    solar = make_solar_model(
-        scenario.solar, route, scenario.race.start, horizon_s, stationary_tilt_deg=scenario.race.stationary_tilt_deg
-    )
-    return solar, make_wind_model(scenario.environment, route, scenario.race.start, scenario.solar.member)
-
-
 def _horizons_s(scenario: Scenario, route, own_sun: bool, start_s: float = 0.0) -> list[float]:
     """How far the sun's tables reach, first and (if a plan is slower) then, for a race
     departing ``start_s`` after the race start [s]."""
@@ -75,28 +70,6 @@ def _horizons_s(scenario: Scenario, route, own_sun: bool, start_s: float = 0.0) 
     hours = (clock.window_s[1] - clock.window_s[0]) / 3600.0
     days = int(math.ceil(route.length_m / (DAYS_HORIZON_SPEED_MPS * 3600.0 * hours)))
     return [clock.close_s(clock.first_day + days)]
-
-
-def race_context(scenario: Scenario, route, options: SolveOptions, horizon_s: float, solar_model=None, wind_model=None, start=None) -> RaceContext:
-    """The race's context: its models (the given ones, or the scenario's to ``horizon_s``).
-
-    ``start`` (a :class:`planner.replan.MidRaceStart`) plans the rest of a race: ``route``
-    is then the rest of the route, the models are the whole route's, and the race departs
-    at ``start.departure_s`` after the race start [s].
-    """
-    if solar_model and wind_model:
-        own_solar, own_wind = None, None
-    elif start is not None:
-        own_solar, own_wind = start.models(scenario, horizon_s)
-    else:
-        own_solar, own_wind = models_for(scenario, route, horizon_s)
-    model = VehicleModel(scenario, solar_model or own_solar, wind_model or own_wind)
-    departure = 0.0 if start is None else start.departure_s
-    ctx = RaceContext.create(scenario, route, model, options.step_m or scenario.route.step_m, horizon_s, options, departure)
-    if start is not None:
-        ctx.warm_speed = start.warm_speed
-        ctx.warm_layout = start.layout
-    return ctx
 
 
 def circuit_laps(scenario: Scenario, lap) -> int:
@@ -304,7 +277,7 @@ class Race:
         return plan
 
     def replan(self, at_km: float, soc: float, clock, speed_kph: float | None = None, previous=None, served_minutes: float | None = None, reporter=None, **options) -> Plan:
-        """The optimal rest of the race from where the car is (:func:`planner.replan.replan`).
+        """The optimal rest of the race from where the car is (:func:`replan`).
 
         Parameters
         ----------
@@ -316,10 +289,6 @@ class Race:
         served_minutes : minutes already served at the control stop the car is at [min]
         options : keyword options of :class:`planner.ocp.drive.SolveOptions`
         """
-        import datetime as _dt
-
-        from .replan import CarState, replan
-
         if isinstance(clock, str):
             clock = _dt.datetime.fromisoformat(clock)
         if isinstance(previous, Plan):
@@ -345,3 +314,86 @@ class Race:
         horizon = max(_horizons_s(self.scenario, self.route, True)[-1], float(plan.time_s[-1]) + 3600.0)
         ctx = race_context(self.scenario, self.route, SolveOptions(), horizon)
         return check_race(ctx.model, split_phases(plan), self.route, ctx.min_energy_j, ctx.max_energy_j)
+
+
+def replan(scenario, state: CarState, route: Route | None = None, options=None, previous=None, reporter=None):
+    """The optimal rest of a race from the car's state.
+
+    Parameters
+    ----------
+    scenario : the race's :class:`planner.scenario.Scenario`
+    state : :class:`CarState`, where the car is
+    route : the whole route (loaded from the scenario when None)
+    options : :class:`planner.ocp.drive.SolveOptions`
+    previous : a previous plan's folder, or ``(profile columns, summary)`` as
+        :func:`planner.replan.read_previous_plan` gives them, or None.  Its ``profile.csv`` speeds are the
+        first start; with its ``summary.json`` (the stops and nights) the rest is laid on
+        its nodes from the car's place on, in its order of events, and IPOPT starts at its
+        own values (:class:`planner.replan.PreviousLayout`, :class:`planner.replan.PreviousValues`); should that solve
+        fail, the driver lays its own mesh and ordering (the summary's ``previous_layout``
+        says which)
+    reporter : told of each stage of the solve, or None
+
+    Returns
+    -------
+    :class:`planner.plan.Plan` of the rest of the race: ``distance_m`` from the route's
+    start, ``time_s`` from ``race.start``; its summary has ``replan`` (the state, the
+    wait, the departure) and ``arrival_time_s``, ``remaining_time_s`` [s]
+
+    Raises
+    ------
+    InputError : a state outside the route, the battery or the race's clock
+    InfeasibleError, SolverFailure : as :func:`planner.api.solve`
+    """
+    options = options or SolveOptions()
+    route = route if route is not None else load_route_for(scenario)
+    since = check_state(scenario, route, state)
+    profile = summary = None
+    if previous is not None:
+        profile, summary = read_previous_plan(previous) if isinstance(previous, (str, Path)) else previous
+    dep = departure(scenario, route, state, since, summary)
+    rest = rest_of_route(route, state.distance_m)
+    rest_scenario = rest_of_scenario(scenario, state, dep)
+    warm = layout = None
+    if profile is not None:
+        warm = warm_speed_function(profile, state.distance_m)
+        layout = PreviousLayout.of(profile, summary, state.distance_m, dep.time_s, route.length_m)
+        if layout is not None:
+            midpoints = bool(summary.get("interleaved_midpoints"))
+            layout.values = PreviousValues(profile, state.distance_m, scenario.battery.capacity_j, midpoints)
+    start = MidRaceStart(route, state.distance_m, dep.time_s, warm, layout)
+    fallback = None
+    try:
+        plan = _solve_route(rest_scenario, rest, options, start=start, reporter=reporter)
+    except (InfeasibleError, SolverFailure) as failure:
+        if layout is None:
+            raise
+        # the previous plan's mesh and ordering did not serve: the driver lays its own
+        fallback = str(failure)
+        plan = _solve_route(rest_scenario, rest, options, start=replace(start, layout=None), reporter=reporter)
+    shift_plan(plan, state.distance_m)
+    annotate_plan(plan, scenario, route)
+    arrival = float(plan.time_s[-1])
+    plan.summary_extra.update(
+        {
+            "replan": {
+                "from_distance_m": state.distance_m,
+                "soc": state.soc,
+                "clock": state.clock.isoformat(timespec="seconds"),
+                "time_s": since,
+                "speed_kph": None if state.speed_mps is None else state.speed_mps * 3.6,
+                "stop_served": dep.stop,
+                "stop_minutes_left": dep.stop_left_s / 60.0,
+                "waited_s": dep.waited_s,
+                "parked_charge_wh": dep.charge_j / 3600.0,
+                "departure_time_s": dep.time_s,
+                "departure_clock": (scenario.race.start + _dt.timedelta(seconds=dep.time_s)).isoformat(timespec="seconds"),
+                "departure_soc": dep.energy_j / scenario.battery.capacity_j,
+                "warm_start": previous is not None,
+                "previous_layout": layout_use(layout, plan, fallback),
+            },
+            "arrival_time_s": arrival,
+            "remaining_time_s": arrival - since,
+        }
+    )
+    return plan

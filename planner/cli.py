@@ -15,14 +15,17 @@ import re
 import sys
 from pathlib import Path
 
-from .api import SolveOptions, load_route_for, solve
+from .api import SolveOptions, load_route_for, replan, solve
+from .compare import compare, comparison_files
 from .errors import InputError, PlannerError
-from .output import check_output_folder
+from .ocp.sensitivity import rates_table
+from .output import check_output_folder, write_output_set
 from .preflight import check_on_route, estimate_resources, warnings_on_route
 from .progress import ProgressReporter
-from .replan import CarState, check_state, read_previous_plan, replan
+from .replan import CarState, check_state, read_previous_plan
 from .route import list_builtin_routes
 from .scenario import describe_scenario, load_scenario
+from .sweep import run_sweep
 from .text import fixed
 
 #: A message that starts with a file name ("routes/x.toml: ...", "/tmp/r.csv line 4: ...").
@@ -91,8 +94,6 @@ def _sweep_parser(commands) -> None:
 
 
 def _command_sweep(args) -> int:
-    from .sweep import run_sweep
-
     if not args.grid and not args.members:
         raise InputError("planner sweep needs at least one --grid KEY=... or --members.")
     if args.workers is not None and args.workers < 1:
@@ -217,9 +218,6 @@ def _command_replan(args) -> int:
 
 
 def _command_compare(args) -> int:
-    from .compare import compare, comparison_files
-    from .output import write_output_set
-
     check_output_folder(args.out)
     scenario = None if args.scenario is None else load_scenario(args.scenario, args.overrides)
     table, result, _ = compare(args.plan_dir, args.telemetry, scenario, _reporter(args))
@@ -236,8 +234,6 @@ def _command_compare(args) -> int:
 
 def _command_rates(args) -> int:
     """Solve the race and print its exchange rates as a table (nothing is written)."""
-    from .ocp.sensitivity import rates_table
-
     scenario, route = _load(args)
     for sentence in warnings_on_route(scenario, route):
         _warn(sentence)

@@ -10,7 +10,7 @@ its clock (``time``, ISO 8601 with offset, or ``time_s`` since the race start), 
 
 ``compare.csv`` holds the table, ``compare.png`` the figure, and ``summary.json`` the last
 row's deviations and what they mean for the arrival: the rest of the race re-planned from
-the last row (:func:`planner.replan.replan`, warm-started from the plan), its arrival
+the last row (:func:`planner.api.replan`, warm-started from the plan), its arrival
 against the plan's.
 """
 
@@ -20,11 +20,19 @@ import datetime as _dt
 import io
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
+from .api import replan
 from .errors import InputError, PlannerError
+from .plan import jsonable
+from .text import event_clock_iso
+
+if TYPE_CHECKING:
+    import pandas as pd
+from .replan import CarState, read_previous_plan
+from .scenario import load_scenario
 
 #: Columns of compare.csv, in order.
 COMPARE_COLUMNS = (
@@ -49,6 +57,8 @@ def read_telemetry(path, race_start: _dt.datetime | None) -> pd.DataFrame:
     ------
     InputError : a missing file or column, a value that is not a number or a time
     """
+    import pandas as pd  # pandas is imported by the commands that read tables only
+
     path = Path(path)
     try:
         frame = pd.read_csv(path, comment="#", skipinitialspace=True)
@@ -94,7 +104,6 @@ def read_telemetry(path, race_start: _dt.datetime | None) -> pd.DataFrame:
 
 def read_plan(folder):
     """A plan folder's profile columns, its summary, and its race start (or None)."""
-    from .replan import read_previous_plan
 
     profile, summary = read_previous_plan(folder)
     if summary is None:
@@ -105,7 +114,7 @@ def read_plan(folder):
 
 def deviations(profile: dict, telemetry: pd.DataFrame, race_start) -> pd.DataFrame:
     """The table of compare.csv (module docstring)."""
-    from .plan import event_clock_iso
+    import pandas as pd  # pandas is imported by the commands that read tables only
 
     s, t, v, soc = (np.asarray(profile[name], dtype=float) for name in ("distance_m", "time_s", "speed_mps", "soc"))
     # at an event the distance is listed twice (arrival, departure): by distance, the arrival
@@ -169,8 +178,6 @@ def compare(plan_dir, telemetry_path, scenario=None, reporter=None):
         (``scenario_file``, ``scenario_overrides``) when None
     reporter : told of each stage of the re-plan's solve, or None
     """
-    from .replan import CarState, replan
-    from .scenario import load_scenario
 
     profile, summary, race_start = read_plan(plan_dir)
     telemetry = read_telemetry(telemetry_path, race_start)
@@ -216,19 +223,16 @@ def compare(plan_dir, telemetry_path, scenario=None, reporter=None):
 
 
 def _arrival_clock(plan) -> str | None:
-    from .plan import event_clock_iso
-
     text = event_clock_iso(plan.race_start, [float(plan.time_s[-1])])
     return None if text is None else text[0]
 
 
 def comparison_files(table: pd.DataFrame, result: dict, plot: bool = True) -> dict[str, bytes]:
     """The files of ``planner compare``: compare.csv, compare.png (with ``plot``), summary.json."""
-    from .plan import _jsonable
 
     contents = {"compare.csv": table.to_csv(index=False, float_format="%.4f").encode()}
     if plot:
         contents["compare.png"] = compare_figure_png(table, f"plan {Path(result['plan']).name} against {Path(result['telemetry']).name}")
     result = dict(result, files=sorted([*contents, "summary.json"]))
-    contents["summary.json"] = (json.dumps(_jsonable(result), indent=2) + "\n").encode()
+    contents["summary.json"] = (json.dumps(jsonable(result), indent=2) + "\n").encode()
     return contents

@@ -9,7 +9,6 @@ files follow the umask.  ``summary.json`` lists the run's files under ``files``.
 from __future__ import annotations
 
 import csv
-import datetime as _dt
 import io
 import json
 import re
@@ -19,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from .output import write_output_set
-from .text import fixed
+from .sheet import driver_sheet
+from .text import event_clock_iso, fixed
 
 J_PER_WH = 3600.0
 
@@ -273,8 +273,6 @@ class Plan:
         scenario and route), ``profile.png`` (with ``plot``) and ``summary.json``, whose
         ``files`` lists them all (itself included) and ``sheet`` how the sheet's speeds,
         driven, differ from the plan."""
-        from .sheet import driver_sheet
-
         contents = {"profile.csv": self.profile_csv().encode()}
         sheet = None
         if self.scenario is not None and self.route is not None:
@@ -288,7 +286,7 @@ class Plan:
         if sheet is not None:
             summary["sheet"] = sheet.check
         summary["files"] = sorted([*contents, "summary.json"])
-        contents["summary.json"] = (json.dumps(_jsonable(summary), indent=2) + "\n").encode()
+        contents["summary.json"] = (json.dumps(jsonable(summary), indent=2) + "\n").encode()
         return contents
 
     def write(self, out_dir, plot: bool = True, sheet_km: float = 5.0) -> list[Path]:
@@ -331,18 +329,6 @@ class Plan:
 EXTRA_FORMATS = {"distance_km": "{:.6f}", "clock_local": "{}", "latitude_deg": "{:.6f}", "longitude_deg": "{:.6f}", "day": "{:d}"}
 
 
-def event_clock_iso(race_start, time_s) -> list[str] | None:
-    """The race's clock at ``time_s`` after ``race_start`` [s], ISO 8601 with the start's
-    UTC offset (the event clock), to the second; None without a start with an offset.
-
-    Every local clock the plan's files show comes from here.
-    """
-    if race_start is None or race_start.utcoffset() is None:
-        return None
-    seconds = np.round(np.asarray(time_s, dtype=float))
-    return [(race_start + _dt.timedelta(seconds=float(t))).isoformat() for t in np.atleast_1d(seconds)]
-
-
 _FIXED_FORMAT = re.compile(r"^\{:\.(\d+)f\}$")
 
 
@@ -356,14 +342,14 @@ def _column_text(fmt: str, values) -> list[str]:
     return [fmt.format(value) for value in values.tolist()]
 
 
-def _jsonable(value):
+def jsonable(value):
     """Plain JSON types from numpy scalars and arrays."""
     if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
+        return {k: jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return [_jsonable(v) for v in value.tolist()]
+        return [jsonable(v) for v in value.tolist()]
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, float) and not np.isfinite(value):

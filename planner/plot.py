@@ -22,6 +22,8 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from .text import event_clock_iso
+
 #: The power panel's scale covers the powers where the car drives at least this share of
 #: its median speed (not the launches and the stops) [-] ...
 CRUISE_SHARE = 0.8
@@ -32,8 +34,6 @@ DAY_COLOUR, STOP_COLOUR = "0.35", "tab:purple"
 
 def _clocks(plan, time_s) -> list[str]:
     """Local clock labels ``Mon 11:08`` (or elapsed ``+h:mm`` without a race start)."""
-    from .plan import event_clock_iso
-
     import datetime as _dt
 
     texts = event_clock_iso(getattr(plan, "race_start", None), time_s)

@@ -25,6 +25,7 @@ import numpy as np
 from .errors import InputError
 from .mesh import build_mesh
 from .text import readable
+from .weather import read_weather
 
 #: Memory of the process before the problem: Python, numpy, CasADi, pvlib [bytes].
 BASE_MEMORY_BYTES = 100e6
@@ -128,7 +129,6 @@ def check_on_route(scenario, route) -> None:
             f"(at most {MAX_NODES:,} nodes)."
         )
     if scenario.solar.model == "weather":
-        from .weather import read_weather
 
         weather = read_weather(scenario.solar.file).on_route(route)
         weather.check_starts(scenario.race.start)

@@ -44,6 +44,7 @@ import casadi as ca
 
 from . import losses, mathops
 from . import physics
+from .solar import SolarModel
 from .scenario import DEFAULT_AIR_TEMPERATURE_K, Scenario
 
 KPH = 1.0 / 3.6
@@ -154,8 +155,6 @@ class ParkedArray:
 
     def stationary_energy_j(self, distance_m: float, t0_s: float, t1_s: float) -> float:
         """Parked energy [J]: the sun model's integral, of the stored power."""
-        from .solar import SolarModel
-
         return SolarModel.stationary_energy_j(self, distance_m, t0_s, t1_s)
 
 

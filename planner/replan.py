@@ -33,8 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InfeasibleError, InputError, SolverFailure
+from .errors import InputError
+from .ocp.phases import MIN_PHASE_M, Event, Phase, position
 from .route import Route
+from .environment import models_for
+from .ocp.phases import RaceClock
+from .problem import VehicleModel
 
 #: A car within this of a control stop's distance is at that stop [m].
 AT_STOP_M = 50.0
@@ -157,7 +161,6 @@ class PreviousLayout:
     def lay(self, ctx):
         """(ordering, day ends [m], phases) of the rest of the race on the previous plan's
         mesh, or None when its events do not fit this race (then the driver lays its own)."""
-        from .ocp.phases import MIN_PHASE_M, Event, Phase, position
 
         if ctx.end_s is not None:
             return None  # a race for distance ends where the clock says, not at the finish
@@ -218,8 +221,6 @@ class MidRaceStart:
     def models(self, scenario, horizon_s: float):
         """The whole route's sun and wind, read on the rest of it (built once a process
         for the same sun, air, route and reach: successive re-plans of a race share them)."""
-        from .api import models_for
-
         key = (copy.deepcopy(scenario.solar), copy.deepcopy(scenario.environment), scenario.race.start, scenario.race.stationary_tilt_deg, float(horizon_s))
         for entry_key, route, models in _WHOLE_ROUTE_MODELS:
             if route is self.full_route and entry_key == key:
@@ -456,10 +457,6 @@ class PreviousValues:
 def departure(scenario, route: Route, state: CarState, since_s: float, summary: dict | None = None) -> Departure:
     """When the car leaves and with what battery: the rest of the stop it is at, the wait
     for the driving window, the charge collected meanwhile (see the module docstring)."""
-    from .api import models_for
-    from .ocp.phases import RaceClock
-    from .problem import VehicleModel
-
     clock = RaceClock.from_race(scenario.race)
     battery = scenario.battery
     stop = stop_here(scenario, state.distance_m)
@@ -521,95 +518,10 @@ def shift_plan(plan, offset_m: float) -> None:
         entry["end_distance_m"] += offset_m
 
 
-def _layout_use(layout, plan, fallback) -> str:
+def layout_use(layout, plan, fallback) -> str:
     """How the re-plan used the previous plan's mesh and ordering, in words."""
     if layout is None:
         return "none"
     if fallback is not None:
         return f"not used: the solve on it failed ({fallback}); laid anew"
     return "used" if plan.summary_extra.get("mesh_from_previous_plan") else "not used: its events do not fit the state; laid anew"
-
-
-def replan(scenario, state: CarState, route: Route | None = None, options=None, previous=None, reporter=None):
-    """The optimal rest of a race from the car's state.
-
-    Parameters
-    ----------
-    scenario : the race's :class:`planner.scenario.Scenario`
-    state : :class:`CarState`, where the car is
-    route : the whole route (loaded from the scenario when None)
-    options : :class:`planner.ocp.drive.SolveOptions`
-    previous : a previous plan's folder, or ``(profile columns, summary)`` as
-        :func:`read_previous_plan` gives them, or None.  Its ``profile.csv`` speeds are the
-        first start; with its ``summary.json`` (the stops and nights) the rest is laid on
-        its nodes from the car's place on, in its order of events, and IPOPT starts at its
-        own values (:class:`PreviousLayout`, :class:`PreviousValues`); should that solve
-        fail, the driver lays its own mesh and ordering (the summary's ``previous_layout``
-        says which)
-    reporter : told of each stage of the solve, or None
-
-    Returns
-    -------
-    :class:`planner.plan.Plan` of the rest of the race: ``distance_m`` from the route's
-    start, ``time_s`` from ``race.start``; its summary has ``replan`` (the state, the
-    wait, the departure) and ``arrival_time_s``, ``remaining_time_s`` [s]
-
-    Raises
-    ------
-    InputError : a state outside the route, the battery or the race's clock
-    InfeasibleError, SolverFailure : as :func:`planner.api.solve`
-    """
-    from .api import SolveOptions, _solve_route, annotate_plan, load_route_for
-
-    options = options or SolveOptions()
-    route = route if route is not None else load_route_for(scenario)
-    since = check_state(scenario, route, state)
-    profile = summary = None
-    if previous is not None:
-        profile, summary = read_previous_plan(previous) if isinstance(previous, (str, Path)) else previous
-    dep = departure(scenario, route, state, since, summary)
-    rest = rest_of_route(route, state.distance_m)
-    rest_scenario = rest_of_scenario(scenario, state, dep)
-    warm = layout = None
-    if profile is not None:
-        warm = warm_speed_function(profile, state.distance_m)
-        layout = PreviousLayout.of(profile, summary, state.distance_m, dep.time_s, route.length_m)
-        if layout is not None:
-            midpoints = bool(summary.get("interleaved_midpoints"))
-            layout.values = PreviousValues(profile, state.distance_m, scenario.battery.capacity_j, midpoints)
-    start = MidRaceStart(route, state.distance_m, dep.time_s, warm, layout)
-    fallback = None
-    try:
-        plan = _solve_route(rest_scenario, rest, options, start=start, reporter=reporter)
-    except (InfeasibleError, SolverFailure) as failure:
-        if layout is None:
-            raise
-        # the previous plan's mesh and ordering did not serve: the driver lays its own
-        fallback = str(failure)
-        plan = _solve_route(rest_scenario, rest, options, start=replace(start, layout=None), reporter=reporter)
-    shift_plan(plan, state.distance_m)
-    annotate_plan(plan, scenario, route)
-    arrival = float(plan.time_s[-1])
-    plan.summary_extra.update(
-        {
-            "replan": {
-                "from_distance_m": state.distance_m,
-                "soc": state.soc,
-                "clock": state.clock.isoformat(timespec="seconds"),
-                "time_s": since,
-                "speed_kph": None if state.speed_mps is None else state.speed_mps * 3.6,
-                "stop_served": dep.stop,
-                "stop_minutes_left": dep.stop_left_s / 60.0,
-                "waited_s": dep.waited_s,
-                "parked_charge_wh": dep.charge_j / 3600.0,
-                "departure_time_s": dep.time_s,
-                "departure_clock": (scenario.race.start + _dt.timedelta(seconds=dep.time_s)).isoformat(timespec="seconds"),
-                "departure_soc": dep.energy_j / scenario.battery.capacity_j,
-                "warm_start": previous is not None,
-                "previous_layout": _layout_use(layout, plan, fallback),
-            },
-            "arrival_time_s": arrival,
-            "remaining_time_s": arrival - since,
-        }
-    )
-    return plan

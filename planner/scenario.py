@@ -101,6 +101,9 @@ from .motor_map import MAP_FIT_WARNING, MotorMapFit, read_motor_map
 from .physics import STANDARD_GRAVITY, air_density
 from .route import builtin_route_names, find_builtin_route
 from .text import readable
+from .losses import motor_efficiency
+from .weather import read_weather
+from . import losses
 
 
 @dataclass
@@ -1127,8 +1130,6 @@ def _build_motor(reader: _Reader, raw: dict[str, dict], values: dict[str, Any], 
 
 def _nominal_efficiencies(car_values: dict[str, Any], motor: Motor) -> None:
     """The loss model's efficiencies at 60 km/h and 40 N, as the car's, for first guesses only."""
-    from .losses import motor_efficiency
-
     coefficients = (motor.constant_loss_w, motor.speed_loss_w_s_per_m, motor.speed2_loss_w_s2_per_m2,
                     motor.force2_loss_w_per_n2, motor.force_loss_w_per_n)
     speed, force = 60.0 / 3.6, 40.0
@@ -1193,8 +1194,6 @@ def _weather_environment(reader: _Reader, raw: dict[str, Any], values: dict[str,
     rows, at ``air_pressure_pa`` (or the file's mean ``surface_pressure``, or 101,325 Pa),
     ideal gas; the same mean temperature is the cells' air.
     """
-    from .weather import read_weather
-
     for key in ("wind_speed_mps", "wind_from_deg", "wind_file"):
         if key in values:
             reader.fail(
@@ -1669,8 +1668,6 @@ def _describe_solar(solar: Solar, mark: _Marks) -> list[str]:
 def _describe_losses(scenario: Scenario, mark: _Marks) -> list[str]:
     """The loss model as understood: the motor's efficiency and the pack's loss at a few
     points, the array's temperature model."""
-    from . import losses
-
     lines = []
     motor = scenario.motor
     if motor is not None:

@@ -27,6 +27,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import physics
+from .guess import speed_envelope
+from .environment import race_context
+from .problem import Boundary
+from .resimulate import resimulate
+from .text import event_clock_iso
+
 #: Spacing of the re-simulation's nodes, at most [m] ...
 SHEET_STEP_M = 100.0
 #: ... and within SHEET_FINE_REACH_M of a segment's ends, where the car changes speed [m]
@@ -77,8 +84,6 @@ def phase_edges(plan) -> list[tuple[int, int]]:
 
 
 def _clock(plan, time_s: float) -> str:
-    from .plan import event_clock_iso
-
     text = event_clock_iso(plan.race_start, [time_s])
     return text[0] if text else f"+{time_s:.0f} s"
 
@@ -159,11 +164,6 @@ def drive_sheet(plan, segments, ctx) -> dict:
     ``final_soc_difference`` [-], ``min_soc`` [-], ``above_floor`` and ``final_soc_met``,
     ``day_close_overrun_s`` (latest arrival at a day's end after the plan's) [s]
     """
-    from .guess import speed_envelope
-    from .problem import Boundary
-    from .resimulate import resimulate
-    from . import physics
-
     route, model = ctx.route, ctx.model
     edges = phase_edges(plan)
     stops = plan.summary_extra.get("stops", [])
@@ -255,14 +255,12 @@ def driver_sheet(plan, sheet_km: float = 5.0, ctx=None) -> Sheet:
     Parameters
     ----------
     plan : a :class:`planner.plan.Plan` with ``scenario`` and ``route`` (as
-        :func:`planner.api.solve` and :func:`planner.replan.replan` return them)
+        :func:`planner.api.solve` and :func:`planner.api.replan` return them)
     sheet_km : segment length [km]
     ctx : the race's context on the whole route; built from the plan's scenario when None
     """
     if ctx is None:
-        from .api import SolveOptions, race_context
-
-        ctx = race_context(plan.scenario, plan.route, SolveOptions(), float(plan.time_s[-1]) + 2 * 86400.0)
+        ctx = race_context(plan.scenario, plan.route, None, float(plan.time_s[-1]) + 2 * 86400.0)
     segments = sheet_segments(plan, sheet_km, plan.route.speed_limit_changes())
     notes = event_notes(plan)
     edges = phase_edges(plan)

@@ -40,6 +40,7 @@ from . import mathops as m
 from .cache import stored_arrays
 from .errors import InputError
 from .tables import number_cell, read_lines
+from .weather import read_weather
 
 #: Clear-sky grid spacing along the route [m].  The sun's position moves by about 0.4 deg
 #: of latitude or 2 min of solar time per 40 km, so the spline error in distance is small
@@ -1070,8 +1071,6 @@ def make_solar_model(
         _require_array(solar)
         return TableSolar.from_csv(solar.file, solar.array_area_m2, solar.array_efficiency)
     if solar.model == "weather":
-        from .weather import read_weather
-
         _require_array(solar)
         if race_start is None or race_start.utcoffset() is None:
             raise InputError('race.start with a UTC offset is required by solar.model = "weather".')

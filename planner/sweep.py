@@ -35,6 +35,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import InfeasibleError, InputError, PlannerError, SolverFailure
+from .scenario import load_scenario
+from .weather import read_weather
+from .api import Race, SolveOptions, solve
 
 #: The columns of sweep.csv after the swept keys.
 RESULT_COLUMNS = (
@@ -111,9 +114,6 @@ def make_cases(grids: list[str], members: list[str] | None) -> list[Case]:
 
 def scenario_members(scenario_path: Path, overrides: list[str]) -> list[str]:
     """The members of the scenario's weather file (InputError without one, or with one member)."""
-    from .scenario import load_scenario
-    from .weather import read_weather
-
     scenario = load_scenario(scenario_path, overrides)
     if scenario.solar.model != "weather":
         raise InputError(f'{scenario_path}: --members needs solar.model = "weather" with a file that has a member column.')
@@ -133,9 +133,6 @@ def run_case(scenario_path: str, overrides: list[str], members: list[str] | None
     -------
     {"row": the sweep.csv columns after the keys, "ensemble": rows of ensemble.csv}
     """
-    from .api import Race, SolveOptions, solve
-    from .scenario import load_scenario
-
     started = time.perf_counter()
     row = {column: "" for column in RESULT_COLUMNS}
     ensemble = []
@@ -167,8 +164,6 @@ def run_case(scenario_path: str, overrides: list[str], members: list[str] | None
 
 def _on_member(race_class, scenario_path, overrides, member, plan) -> dict:
     """The plan re-simulated on one member's sun: final and lowest SOC, and whether it finishes."""
-    from .scenario import load_scenario
-
     race = race_class(load_scenario(scenario_path, overrides + [f'solar.member="{member}"']))
     check = race.resimulate(plan)
     battery = race.scenario.battery
@@ -263,8 +258,6 @@ def run_sweep(scenario_path, grids: list[str], out, members: bool = False, sched
     -------
     {"cases": all cases, "ran": cases run now, "skipped": cases found in sweep.csv}
     """
-    from .scenario import load_scenario
-
     scenario_path = Path(scenario_path).resolve()
     overrides = list(overrides or [])
     load_scenario(scenario_path, overrides)

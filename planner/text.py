@@ -7,7 +7,10 @@ zero is printed as ``0``, never ``-0.000``.
 
 from __future__ import annotations
 
+import datetime as _dt
 import math
+
+import numpy as np
 
 
 def fixed(value: float, decimals: int) -> str:
@@ -57,3 +60,15 @@ def readable(value: float, digits: int = 4) -> str:
     if abs(rounded) >= 1000 or rounded == int(rounded):
         return f"{rounded:,.0f}" if abs(rounded) >= 1000 else str(int(rounded))
     return f"{rounded:.{digits}g}"
+
+
+def event_clock_iso(race_start, time_s) -> list[str] | None:
+    """The race's clock at ``time_s`` after ``race_start`` [s], ISO 8601 with the start's
+    UTC offset (the event clock), to the second; None without a start with an offset.
+
+    Every local clock the plan's files show comes from here.
+    """
+    if race_start is None or race_start.utcoffset() is None:
+        return None
+    seconds = np.round(np.asarray(time_s, dtype=float))
+    return [(race_start + _dt.timedelta(seconds=float(t))).isoformat() for t in np.atleast_1d(seconds)]

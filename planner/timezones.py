@@ -21,6 +21,7 @@ from zoneinfo import ZoneInfo
 import numpy as np
 
 from .errors import InputError, SolverFailure
+from .ocp.phases import RaceClock
 
 #: Most solves before the zones of the nights' places must have settled [-].
 MAX_LOCAL_CLOCK_ROUNDS = 4
@@ -66,8 +67,6 @@ def place_offsets_of(plan, race, route) -> tuple[float, ...]:
     race : the :class:`planner.scenario.Race` it was solved with (its clock)
     route : the route, with coordinates
     """
-    from .ocp.phases import RaceClock
-
     clock = RaceClock.from_race(race)
     time_s, distance_m = np.asarray(plan.time_s, dtype=float), np.asarray(plan.distance_m, dtype=float)
 

@@ -22,6 +22,8 @@ import numpy as np
 from . import mathops as m
 from .errors import InputError
 from .solar import GridSpline, read_grid_table
+from .solar import GridTable
+from .weather import read_weather
 
 __all__ = ["WindModel", "ConstantWind", "TableWind", "wind_velocity", "weather_wind", "make_wind_model"]
 
@@ -159,9 +161,6 @@ def weather_wind(path, route, race_start, member=None) -> WindModel:
     ------
     InputError : the file is malformed, a location is far from the route
     """
-    from .solar import GridTable
-    from .weather import read_weather
-
     weather = read_weather(path)
     if not (weather.has("wind_speed_10m") and weather.has("wind_direction_10m")):
         return ConstantWind(0.0, 0.0)
