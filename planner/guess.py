@@ -10,6 +10,8 @@ it applies.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .problem import CREEP_SPEED, Boundary, Stretch, VehicleModel
@@ -42,14 +44,16 @@ def speed_envelope(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     mass = model.effective_mass
     brakes = car.max_brake_force_n + (car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
     load = _road_load_table(model, stretch, float(np.max(v)))
-    for k in range(s.size - 1):
+    # the passes are sequential: Python floats and lists are several times faster here
+    v, ds = v.tolist(), ds.tolist()
+    for k in range(len(ds)):
         reachable = v[k] ** 2 + 2.0 * ds[k] * (_full_drive_force(car, v[k]) - load(k, v[k])) / mass
-        v[k + 1] = min(v[k + 1], np.sqrt(max(reachable, CREEP_SPEED**2)))
+        v[k + 1] = min(v[k + 1], math.sqrt(max(reachable, CREEP_SPEED**2)))
     first_free = 0 if boundary.initial_speed_mps is None else 1
-    for k in range(s.size - 2, first_free - 1, -1):
+    for k in range(len(ds) - 1, first_free - 1, -1):
         stoppable = v[k + 1] ** 2 + 2.0 * ds[k] * (brakes + load(k + 1, v[k + 1])) / mass
-        v[k] = min(v[k], np.sqrt(max(stoppable, 0.0)))
-    return v
+        v[k] = min(v[k], math.sqrt(max(stoppable, 0.0)))
+    return np.asarray(v)
 
 
 def _road_load_table(model: VehicleModel, stretch: Stretch, top_speed_mps: float):
@@ -57,9 +61,19 @@ def _road_load_table(model: VehicleModel, stretch: Stretch, top_speed_mps: float
     a table over 64 speeds up to ``top_speed_mps`` built once, so that the node-by-node
     passes need no physics calls."""
     s, grade = stretch.distance_m, stretch.grade_rad
-    grid = np.linspace(0.0, max(top_speed_mps, 1.0), 64)
-    table = model.resisting_force(grid[None, :], grade[:, None], s[:, None])
-    return lambda k, v: float(np.interp(v, grid, table[k]))
+    top = max(top_speed_mps, 1.0)
+    grid = np.linspace(0.0, top, 64)
+    rows = model.resisting_force(grid[None, :], grade[:, None], s[:, None]).tolist()
+    per_step = (grid.size - 1) / top
+
+    def load(k: int, v: float) -> float:
+        # linear in the uniform speed grid, held at its ends (as np.interp)
+        x = min(max(v * per_step, 0.0), grid.size - 1.0)
+        i = min(int(x), grid.size - 2)
+        row = rows[k]
+        return row[i] + (x - i) * (row[i + 1] - row[i])
+
+    return load
 
 
 def _full_drive_force(car, speed_mps: float) -> float:
