@@ -84,6 +84,11 @@ class SolveOptions:
         crawling case took a second an iteration); the previous plan then stands
     floor_reserve_factor : reserve above the floor, as a multiple of the last re-simulated
         dip below it [-]
+    stall_error, stall_reduction : refinement stops when, after two rounds, the largest
+        re-simulation error is still above ``stall_error`` and no less than
+        ``stall_reduction`` times what it was two rounds before [-], [-] (a Hermite-Simpson
+        race in days with a battery at its ceiling stayed 11-20 % off through eight
+        rounds, 157 s, before its trapezoidal fallback planned in 26 s)
     max_orderings : most orderings of events tried [-]
     phase_refine_share : share of a phase's intervals each failing measure may split [-]
     solvers : a :class:`SolverCache` shared by the solves of one race and its variants
@@ -105,6 +110,8 @@ class SolveOptions:
     refined_wall_time_factor: float = 20.0
     refined_min_wall_time_s: float = 30.0
     floor_reserve_factor: float = 1.5
+    stall_error: float = 1e-2
+    stall_reduction: float = 0.7
     max_orderings: int = 8
     phase_refine_share: float = 0.2
     solvers: "SolverCache | None" = None
@@ -578,6 +585,14 @@ def _plans(ctx, solution: Solution):
     return plans, checks.check_race(ctx.model, plans, ctx.route, ctx.min_energy_j, ctx.max_energy_j)
 
 
+def refinement_stalls(errors, options: SolveOptions) -> bool:
+    """Whether the refinement has stalled: after two rounds the largest re-simulation
+    error (``errors``, one per round, the first mesh's first [-]) is still above
+    ``options.stall_error`` and has not fallen below ``options.stall_reduction`` times
+    what it was two rounds before."""
+    return len(errors) >= 3 and errors[-1] > options.stall_error and errors[-1] >= options.stall_reduction * errors[-3]
+
+
 def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solution, first: FirstGuess, run: _Run):
     """Refine the best ordering's mesh until the check is met (module docstring, step 3).
 
@@ -590,6 +605,7 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
     first_nodes = largest = solution.node_count
     meshes, round_index, reserve_j, accepted = 1, 0, 0.0, None
     acceleration = None  # (arrival [s], estimated loss [s]) before the last acceleration round
+    errors = []  # the largest error after each round
     refined_limits = lambda: (
         min(ctx.scenario.solver.max_iterations, options.refined_max_iterations),
         max(options.refined_min_wall_time_s, options.refined_wall_time_factor * run.first_solve_s),
@@ -598,6 +614,12 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
         if check.within_tolerance:
             accepted = (solution, plans, check, round_index)
         worst = max(check.errors(bookkeeping))
+        errors.append(worst)
+        if refinement_stalls(errors, options):
+            # far outside the tolerance and not converging: more nodes will not mend it
+            ctx.report("mesh round", round=round_index, nodes=solution.node_count, arrival_s=solution.arrival_s,
+                       status=f"refinement stalls at {worst:.1e}", deviation=worst)
+            break
         accelerate = False
         if worst <= 0.5 * checks.RESIMULATION_TOLERANCE or (acceleration is not None and worst <= checks.RESIMULATION_TOLERANCE):
             # held forces at the power limit: refine while the estimate is large and the
