@@ -44,6 +44,7 @@ from .guesses import (
     fastest_cruise,
     guess_phases,
     minimum_cruise_energy,
+    simulate_cruise,
     typical_speed,
 )
 from .nlp import build_race_nlp, pack_guess, solved_phases
@@ -186,6 +187,7 @@ class FirstGuess:
     scales: Scales
     tentative: InfeasibleError | None
     name: str
+    cruise_mps: float | None = None
 
 
 #: IPOPT's options for a start from a previous optimum, primal and dual: its point and
@@ -329,7 +331,7 @@ def first_guess(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
         driving = sum(float(g.values["time"][-1] - g.values["time"][0]) for g in guesses)
         scales = _scales(ctx, np.concatenate([g.nodes_m for g in guesses]), driving)
         starts = [start] if ctx.warm_speed is None else [Start("previous plan", ctx.warm_speed), start]
-        return FirstGuess(cruise.ordering, nights, starts, scales, None, starts[0].name)
+        return FirstGuess(cruise.ordering, nights, starts, scales, None, starts[0].name, cruise.speed_mps)
     (phase,) = phases_of(ctx, (), {})
     nodes = phase.tau * ctx.length_m
     stretch = ctx.stretch(nodes)
@@ -483,10 +485,35 @@ def stale_mesh(ctx: RaceContext, solution: Solution) -> str | None:
     return None
 
 
+#: Cruise speeds, as shares of the fastest cruise's, whose cautious orderings of events
+#: are tried when no plan keeps the fastest cruise's (:func:`cautious_orderings`) [-].
+CAUTIOUS_CRUISE_SHARES = (1.0, 0.85, 0.7, 0.55, 0.4)
+
+
+def cautious_orderings(ctx: RaceContext, first: FirstGuess, tried):
+    """Orderings of events to try when none tried so far has a plan: those of cautious
+    cruises (:func:`planner.ocp.guesses.simulate_cruise`), fastest first, each with its
+    day ends and its cruise as the start.
+
+    The fastest cruise never slows, so its order can leave a stop seconds too few to be
+    served in its day once the car must brake into it and launch again; a slower
+    cruise's serves more stops at a day's end.
+    """
+    found = []
+    for share in CAUTIOUS_CRUISE_SHARES if first.cruise_mps else ():
+        cruise = simulate_cruise(ctx, share * first.cruise_mps, cautious=True)
+        if not math.isfinite(cruise.finish_s) or cruise.ordering in tried or any(cruise.ordering == o for o, _, _ in found):
+            continue
+        start = Start(f"cautious cruise at {cruise.speed_mps * 3.6:.1f} km/h", lambda s, c=cruise.speed_mps: np.full(np.shape(s), c))
+        found.append((cruise.ordering, dict(cruise.night_m), [start]))
+    return found
+
+
 def search_orderings(ctx: RaceContext, options: SolveOptions, transcription, first: FirstGuess, run: _Run):
     """The best solution over the orderings of events tried, and the history of them."""
     ordering, nights, starts = first.ordering, dict(first.nights), first.starts
     seen, history, solutions, remeshed = {}, [], [], None
+    failed, fallbacks, solved_entry = set(), None, None
     for _ in range(options.max_orderings):
         phases = phases_of(ctx, ordering, nights)
         solution = solve_mesh(ctx, ordering, phases, nights, starts, transcription, first.scales, run)
@@ -503,9 +530,20 @@ def search_orderings(ctx: RaceContext, options: SolveOptions, transcription, fir
         )
         ctx.report("ordering" if ctx.has_events else "first mesh", ordering=history[-1]["ordering"], nodes=sum(p.tau.size for p in phases), arrival_s=history[-1]["arrival_time_s"], status=history[-1]["status"])
         if solution is None:
-            break
+            failed.add(ordering)
+            if solutions or not ctx.has_events:
+                break
+            if fallbacks is None:
+                fallbacks = cautious_orderings(ctx, first, failed)
+            fallbacks = [f for f in fallbacks if f[0] not in failed]
+            if not fallbacks:
+                break
+            ordering, nights, starts = fallbacks.pop(0)
+            history[-1]["next"] = f"no plan keeps it: {starts[0].name}'s order"
+            continue
         seen[ordering] = solution
         solutions.append(solution)
+        solved_entry = history[-1]
         if not ctx.has_events:
             break
         step = next_ordering(ctx, solution)
@@ -524,7 +562,7 @@ def search_orderings(ctx: RaceContext, options: SolveOptions, transcription, fir
             history[-1]["next"] += " (already solved: the better of the two is kept)"
             break
     best = min(solutions, key=lambda s: s.score) if solutions else None
-    stable = bool(solutions) and "next" not in history[len(solutions) - 1] and best.ordering == solutions[-1].ordering
+    stable = bool(solutions) and "next" not in solved_entry and best.ordering == solutions[-1].ordering
     return best, history, stable
 
 

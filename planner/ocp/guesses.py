@@ -344,10 +344,41 @@ class _CruiseTrack:
         return float(t[-1]), level, lowest
 
 
-def simulate_cruise(ctx: RaceContext, cruise_mps: float) -> CruiseRun:
-    """Race at one cruise speed (under the limits), stopping where the rules say [m s^-1]."""
+def rest_to_rest_loss_s(model: VehicleModel, speed_mps: float, steps: int = 64) -> float:
+    """Time a stretch from rest to rest loses against cruising through it at ``speed_mps``
+    on the level: the launch at the motor's force and power, the stop at the brakes' and
+    the regeneration's force [s] (inf when the car cannot reach that speed)."""
+    car, mass = model.car, model.effective_mass
+    speed = np.linspace(0.0, speed_mps, steps + 1)[1:]
+    middle = speed - 0.5 * speed_mps / steps
+    push = np.minimum(car.max_drive_force_n, car.max_drive_power_w / np.maximum(middle, 1e-6))
+    net = push - np.asarray(model.resisting_force(middle, 0.0), dtype=float) * np.ones_like(middle)
+    if np.any(net <= 0.0):
+        return math.inf
+    dv = speed_mps / steps
+    # t = int m dv / F and d = int m v dv / F; the loss is t - d / v
+    launch = float(np.sum(mass * dv / net) - np.sum(mass * middle * dv / net) / speed_mps)
+    brake = car.max_brake_force_n + (car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
+    return launch + 0.5 * mass * speed_mps / max(brake, 1e-6)
+
+
+def simulate_cruise(ctx: RaceContext, cruise_mps: float, cautious: bool = False) -> CruiseRun:
+    """Race at one cruise speed (under the limits), stopping where the rules say [m s^-1].
+
+    ``cautious``: each stretch between events also pays the time a stop and a launch cost
+    (:func:`rest_to_rest_loss_s`), a stop is served within its day only if a day's end
+    could still follow it at least :data:`MIN_PHASE_M` on (else the day ends at it, reached
+    no sooner than the rules allow), and a day's end keeps ``MIN_PHASE_M`` from its
+    neighbours: the order of events a plan that starts and stops can keep, where the plain
+    cruise's (which never slows) may leave it seconds too few.
+    """
     track = _CruiseTrack(ctx, cruise_mps)
     clock, charges, stops = ctx.clock, ctx.charges, ctx.stops
+    pause = rest_to_rest_loss_s(ctx.model, float(np.max(track.speed))) if cautious else 0.0
+    if not math.isfinite(pause):
+        return CruiseRun(cruise_mps, (), {}, -math.inf, math.inf)
+    # after a stop, room to drive on to a day's end: the least phase and its stop and launch
+    room = pause + (MIN_PHASE_M / float(np.min(track.speed)) if cautious else 0.0)
     day = clock.first_day
     here, time, energy = 0.0, clock.departure_s(day), ctx.initial_energy_j
     lowest = energy - ctx.min_energy_j
@@ -356,7 +387,7 @@ def simulate_cruise(ctx: RaceContext, cruise_mps: float) -> CruiseRun:
     while True:
         close = ctx.closing_s(day)
         target = stops[next_stop].distance_m if next_stop < len(stops) else ctx.length_m
-        arrival = time + track.time_at(target) - track.time_at(here)
+        arrival = time + track.time_at(target) - track.time_at(here) + pause
         if ctx.end_s is not None and min(arrival, close) >= ctx.end_s:
             # the deadline comes first: the race ends where the cruise is then
             end = track.position_after(here, ctx.end_s - time)
@@ -365,6 +396,7 @@ def simulate_cruise(ctx: RaceContext, cruise_mps: float) -> CruiseRun:
             return CruiseRun(cruise_mps, tuple(ordering), nights | {DEADLINE: end}, lowest, ctx.end_s)
         if arrival <= close:
             time, energy, low = track.drive(ctx, here, target, time, energy)
+            time += pause
             lowest = min(lowest, low - ctx.min_energy_j)
             here = target
             if next_stop >= len(stops):
@@ -372,18 +404,22 @@ def simulate_cruise(ctx: RaceContext, cruise_mps: float) -> CruiseRun:
                 ends = nights if ctx.end_s is None else nights | {DEADLINE: ctx.length_m}  # the route ran out first
                 return CruiseRun(cruise_mps, tuple(ordering), ends, lowest, time)
             stop = stops[next_stop]
-            if time + stop.duration_s <= close:
+            if time + stop.duration_s + (room if cautious else 0.0) <= close:
                 ordering.append(Event("stop", day, next_stop))
                 energy = min(energy + charges.energy_j(stop.distance_m, time, time + stop.duration_s), ctx.max_energy_j)
                 time += stop.duration_s
             else:
+                if cautious:
+                    time = max(time, close - stop.duration_s)  # reached no sooner than the day's last minutes
                 ordering.append(Event("night_at_stop", day, next_stop))
                 energy = min(energy + charges.split_energy_j(next_stop, day, time), ctx.max_energy_j)
                 time = clock.open_s(day + 1) + time + stop.duration_s - close
                 day += 1
             next_stop += 1
         else:
-            end = track.position_after(here, close - time)
+            end = track.position_after(here, close - time - pause)
+            if cautious:
+                end = max(min(end, target - MIN_PHASE_M), here + MIN_PHASE_M)
             _, energy, low = track.drive(ctx, here, end, time, energy)
             lowest = min(lowest, low - ctx.min_energy_j)
             ordering.append(Event("night", day))
