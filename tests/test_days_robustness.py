@@ -74,3 +74,105 @@ def test_a_window_the_fastest_cruise_fills_to_the_second_still_plans():
         assert plan.speed_mps[part][-1] == pytest.approx(0.0, abs=1e-6)
     time_error, energy_error = reintegrated_deviation(plan, scenario, route)
     assert time_error <= 1e-3 and energy_error <= 1e-3
+
+
+# --------------------------------------------------------------------------------------
+# A full battery launched from rest in strong sun
+# --------------------------------------------------------------------------------------
+def reflected_end_energy_j(ceiling_j, start_j, dt_s, rest_w, launched_w, steps=200_000):
+    """The battery after ``dt_s`` under a power rising linearly in time from ``rest_w`` to
+    ``launched_w`` [W], full at ``ceiling_j`` (what would overfill it is not taken), by
+    small explicit steps [J]: the tests' own integration, not the planner's formula."""
+    energy = start_j
+    times = (np.arange(steps) + 0.5) / steps
+    for power in rest_w + (launched_w - rest_w) * times:
+        energy = min(energy - power * dt_s / steps, ceiling_j)
+    return energy
+
+
+@pytest.mark.parametrize("rest_w, launched_w", [(-1000.0, 2000.0), (-300.0, 5000.0), (200.0, 3000.0), (-500.0, -100.0)])
+def test_the_launch_ceiling_is_the_reflected_battery_of_a_full_start(rest_w, launched_w):
+    """Catches a wrong ceiling row for a launch from rest: from a full battery charged at
+    rest the bound must be the battery that spills the sun until the drive draws more
+    than it; from any start it must hold every battery the physics allows (a bound
+    below one would cut feasible plans)."""
+    from planner.ocp.transcriptions import launch_ceiling_j
+
+    ceiling, dt = 18_000.0, 0.8
+    bound = launch_ceiling_j(ceiling, dt, rest_w, launched_w)
+    if rest_w < 0.0:
+        assert bound == pytest.approx(reflected_end_energy_j(ceiling, ceiling, dt, rest_w, launched_w), abs=0.5)
+    for start in np.linspace(ceiling - 3000.0, ceiling, 7):
+        assert reflected_end_energy_j(ceiling, start, dt, rest_w, launched_w, steps=20_000) <= bound + 0.5
+
+
+def full_battery_sun_race():
+    """A 3 km flat race in days with a 5 Wh battery under a 1,000 W sun: it starts full,
+    refills at its one stop (charging while parked) and launches from rest twice."""
+    scenario = scenario_from_dict(
+        with_required_keys(
+            {
+                "route": {"builtin": "flat_track", "step_m": 300.0},
+                "car": {"mass_kg": 300.0, "max_drive_force_n": 1000.0, "drive_efficiency": 0.85},
+                "battery": {"capacity_wh": 5.0, "initial_soc": 1.0, "min_soc": 0.1, "final_soc": 0.1},
+                "solar": {"model": "constant", "power_w": 1000.0},
+                "race": {
+                    "start": START,
+                    "driving_window": ["08:00", "17:00"],
+                    "max_speed_kph": 90.0,
+                    "initial_speed_kph": 0.0,
+                    "final_speed_kph": 0.0,
+                    "charge_while_stopped": True,
+                    "control_stops": [{"distance_km": 1.5, "minutes": 20.0, "name": "A"}],
+                },
+            }
+        )
+    )
+    return scenario, Route.from_arrays([0.0, 3000.0], [100.0, 100.0], name="flat 3 km")
+
+
+def test_a_full_battery_launched_in_strong_sun_keeps_its_books():
+    """Catches the battery row and the plan's given-back charge crediting, at a launch
+    from rest with a full battery, the sun the battery spills before the drive draws more
+    than it: the same charge however fine the mesh (the corpus's 5 Wh races stayed 0.4 %
+    off in energy through every refinement and were refused)."""
+    scenario, route = full_battery_sun_race()
+    plan = solve(scenario, route, SolveOptions())
+    assert [s["name"] for s in plan.summary()["stops"]] == ["A"]
+    capacity = scenario.battery.capacity_j
+    assert np.max(plan.energy_j) <= capacity * (1 + 1e-9)
+    assert np.min(plan.energy_j) >= scenario.battery.min_soc * capacity - 1e-6 * capacity
+    for part in phases_of(plan):
+        assert plan.energy_j[part][0] == pytest.approx(capacity, rel=1e-6), "each launch starts full"
+    time_error, energy_error = reintegrated_deviation(plan, scenario, route)
+    assert time_error <= 1e-3 and energy_error <= 1e-3
+
+
+# --------------------------------------------------------------------------------------
+# Gravity where a day's end moves the nodes
+# --------------------------------------------------------------------------------------
+def test_a_movable_phase_climbs_the_route_the_check_drives():
+    """Catches the movable phases' gravity taken from the elevation B-spline alone: it
+    rounds every grade change of the route (here up to 1.9 m off the route's polyline
+    between 400 m points), so a plan that coasts through them is charged nothing where
+    the route climbs more and drives where it climbs less, an energy error no refinement
+    removes (the corpus's 133 Wh race in days on hills stayed 0.9 % off).  At the guessed
+    nodes the interval grades must be the route's own."""
+    import casadi as ca
+
+    from planner import physics
+    from planner.ocp.phases import RouteSplines
+
+    s = np.arange(0.0, 8001.0, 400.0)
+    route = Route.from_arrays(s, 500.0 + 20.0 * np.sin(2 * np.pi * s / 3000.0), name="kinked hills")
+    splines = RouteSplines(route, with_heading=False)
+    nodes = np.linspace(130.0, 7870.0, 120)
+    row = ca.DM(nodes).T
+    own = physics.climb_angle(route.mean_grade_between(nodes[:-1], nodes[1:]))
+    spline_only = np.asarray(splines.interval_grade_rad(row), dtype=float).ravel()
+    assert np.max(np.abs(spline_only - own)) > 1e-3, "the spline alone rounds the route's grade changes"
+    laid = np.asarray(splines.interval_grade_rad(row, nodes), dtype=float).ravel()
+    assert np.max(np.abs(laid - own)) < 1e-9
+    # moved by a few metres (a day's end the solve shifts), the grades follow the spline's change
+    moved = np.asarray(splines.interval_grade_rad(ca.DM(nodes + 3.0).T, nodes), dtype=float).ravel()
+    assert np.max(np.abs(moved - own)) < 0.1 * np.max(np.abs(spline_only - own))

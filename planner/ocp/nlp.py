@@ -119,7 +119,7 @@ def _phase_route(ctx: RaceContext, phase, nodes, guess_nodes_m, with_heading: bo
     n = phase.tau.size
     if phase.movable:
         splines = ctx.splines
-        grade = splines.interval_grade_rad(nodes)
+        grade = splines.interval_grade_rad(nodes, guess_nodes_m)
         middle = 0.5 * (nodes[:, 1:] + nodes[:, :-1])
         heading = splines.heading_deg(nodes) if with_heading else ca.DM.zeros(1, n)
         mid_heading = splines.heading_deg(middle) if with_heading else ca.DM.zeros(1, n - 1)

@@ -246,9 +246,21 @@ class RouteSplines:
             self._east = ca.interpolant("route_heading_east", "bspline", [coarse], np.sin(radians))
             self._north = ca.interpolant("route_heading_north", "bspline", [coarse], np.cos(radians))
 
-    def interval_grade_rad(self, distance):
-        """Mean road angle [rad] of each interval between consecutive node distances [m] (a row)."""
+    def interval_grade_rad(self, distance, guess_m=None):
+        """Mean road angle [rad] of each interval between consecutive node distances [m] (a row).
+
+        ``guess_m``: the nodes' guessed distances [m]; the elevation is then the route's
+        own there (linear between its points, as the check drives it), moved by the
+        spline's change from there.  The spline alone rounds the route's grade changes:
+        a plan that coasts through them is charged nothing where the route climbs more
+        than the spline, and credited where it climbs less, an energy error of the
+        route's that no refinement removes.
+        """
         elevation = self._apply(self._elevation, distance)
+        if guess_m is not None:
+            guess = np.asarray(guess_m, dtype=float)
+            spline = np.asarray(self._elevation(ca.DM(guess).T), dtype=float).ravel()
+            elevation = elevation + ca.DM(np.asarray(self.route.elevation_at(guess), dtype=float) - spline).T
         rise, run = elevation[:, 1:] - elevation[:, :-1], distance[:, 1:] - distance[:, :-1]
         return physics.climb_angle(rise / run)
 

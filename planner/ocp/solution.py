@@ -12,12 +12,14 @@ battery, which keeps to the floor.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from ..plan import J_PER_WH, Plan
 from ..problem import Stretch, VehicleModel
 from .phases import RaceContext, link_charge
+from .transcriptions import launch_ceiling_j
 
 
 def _interleave(nodes, mids):
@@ -145,8 +147,15 @@ def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j
                 bus[1:] + bus[:-1]
             )
         steps = np.maximum(offered, np.diff(values["energy"]))
+        launch_top = math.inf
+        if speed[0] <= 0.0 and not model.has_losses:
+            # a launch from rest spills what a full battery is offered until the drive
+            # draws more than the sun gives (the NLP's row): not credited when a link's
+            # charge is given back
+            launched = model.traction_energy_rate(per_interval["drive"][0], per_interval["regen"][0]) * speed[1] + bus[1]
+            launch_top = max(launch_ceiling_j(max_energy_j, dt[0], bus[0], launched), float(values["energy"][1]))
         for k, step in enumerate(steps):
-            energy[k + 1] = min(energy[k] + step, max(max_energy_j, energy[k]))
+            energy[k + 1] = min(energy[k] + step, max(max_energy_j, energy[k]), launch_top if k == 0 else math.inf)
         spill = np.maximum(energy[:-1] + offered - energy[1:], 0.0)
         curtailed = spill / np.maximum(dt, 1e-9)
         node_curtailed = np.r_[curtailed[0], 0.5 * (curtailed[1:] + curtailed[:-1]), curtailed[-1]]

@@ -226,6 +226,39 @@ class Transcription:
         return car.max_drive_force_n, car.max_regen_force_n if car.regen_efficiency > 0 else 0.0, car.max_brake_force_n
 
 
+#: Smoothing of the positive parts in the launch's ceiling row [W].
+LAUNCH_POWER_SMOOTHING_W = 1.0
+
+
+def _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun, drive, regen):
+    """The ceiling inside the first interval of a phase that starts at rest (trapezoidal).
+
+    At rest the battery takes the sun less the aux load (``P_a < 0``); launching, the
+    traction power rises past it.  A full battery spills what it is offered until the
+    crossing, which the battery row's trapezoid credits against the draw after it: the
+    charging triangle ``dt P_a^2 / (2 (P_b - P_a))``, the same however short the interval
+    (its time and its power span shrink together).  With the power linear in time over the
+    interval, the battery ends at most ``ceiling - dt P_b+^2 / (2 (P_b+ + P_a-))`` below
+    its ceiling (``x+``, ``x-``: the positive parts of ``x`` and ``-x``), exact where the
+    battery is full at the crossing and implied by the battery row elsewhere.
+    """
+    bus = numbers.model.aux_power_w - numbers.sun_scale * _row(sun)
+    launched = numbers.model.traction_energy_rate(drive[0], regen[0]) * v[1] + bus[0, 1]
+    ceiling = numbers.capacity_ratio * bounds.energy_ceiling
+    row = energy[1] - launch_ceiling_j(ceiling, clock[1] - clock[0], bus[0, 0], launched)
+    program.constrain(row, scales.energy_j, -np.inf, 0.0)
+
+
+def launch_ceiling_j(ceiling_j, dt_s, rest_w, launched_w):
+    """Most energy the battery can hold at the end of a launch from rest [J] (numbers or
+    CasADi): ``ceiling - dt P_b+^2 / (2 (P_b+ + P_a-))`` with the battery power at rest
+    ``rest_w`` (``P_a``) and at the launch's end ``launched_w`` (``P_b``) [W], over ``dt_s``
+    [s] (:func:`_launch_ceiling_row`)."""
+    positive = lambda x: 0.5 * (x + (x * x + LAUNCH_POWER_SMOOTHING_W**2) ** 0.5)
+    drawn, gained = positive(launched_w), positive(-rest_w)
+    return ceiling_j - dt_s * drawn * drawn / (2.0 * (drawn + gained))
+
+
 class Trapezoidal(Transcription):
     """The trapezoidal rule with interval-constant controls (see the module docstring)."""
 
@@ -291,6 +324,8 @@ class Trapezoidal(Transcription):
             bus = numbers.model.aux_power_w - numbers.sun_scale * sun
             steps = take(energy[1:] - energy[:-1]) + take(ds) * take(numbers.model.traction_energy_rate(drive, regen))
             spilled = -ca.sum2(steps + take(clock[1:] - clock[:-1]) * 0.5 * take(bus[:, 1:] + bus[:, :-1]))
+        if zone and zone[0] == 0 and bounds.speed_high[0] == 0.0 and not model.has_losses:
+            _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun, drive, regen)
         if np.isfinite(car.max_drive_power_w):
             program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w)
         if model.has_losses:
