@@ -4,7 +4,7 @@
 Run by hand from the repository root::
 
     python benchmarks/robustness.py [--cases 500] [--first 0] [--seed 1] [--workers 2] [--only INDEX] [--log FILE]
-        [--kind any|one-stretch|multi-day]
+        [--kind any|one-stretch|multi-day] [--drawn all|one-stretch|multi-day]
 
 The corpus holds races of one stretch and races in days (:func:`corpus_case`: about
 45 %, 225 of the first 500 cases of seed 1, drive in days, with random driving windows,
@@ -682,6 +682,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", type=int, default=None, help="run this one case, in this process")
     parser.add_argument("--kind", choices=("any", "one-stretch", "multi-day"), default="any",
                         help="the corpus as drawn (any), or each case forced to one stretch or to days")
+    parser.add_argument("--drawn", choices=("all", "one-stretch", "multi-day"), default="all",
+                        help="run only the cases the corpus draws as one stretch or in days (the draw unchanged)")
     parser.add_argument("--verbose", action="store_true", help="with --only: IPOPT's output")
     parser.add_argument("--no-classify", action="store_true", help="do not sort solver failures into classes")
     parser.add_argument("--log", type=Path, default=None,
@@ -702,6 +704,9 @@ def main(argv: list[str] | None = None) -> int:
 
     jobs = [(args.seed, index, args.min_km, args.max_km, True, not args.no_classify, args.kind)
             for index in range(args.first, args.first + args.cases)]
+    if args.drawn != "all":
+        days = args.drawn == "multi-day"
+        jobs = [job for job in jobs if corpus_case(*job[:4], kind=args.kind).multiday == days]
     clock = time.perf_counter()
     outcomes = []
     # spawn: every worker starts a fresh interpreter, sharing no CasADi state with this one
