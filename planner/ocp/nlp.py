@@ -172,7 +172,10 @@ def _phase_bounds(
     elif phase.end.kind == "stop" and math.isfinite(close):
         time_high[-1] = close - ctx.stops[phase.end.stop].duration_s
     limit = ctx.speed_limits(nodes_m)
-    return PhaseBounds(speed_low, speed_high, limit, energy_low, energy_high, time_low, time_high, floor, ceiling, offset, time_scale_s, zone)
+    return PhaseBounds(
+        speed_low, speed_high, limit, energy_low, energy_high, time_low, time_high, floor, ceiling, offset, time_scale_s, zone,
+        launch_ceiling=ctx.has_events,
+    )
 
 
 def build_race_nlp(
