@@ -119,7 +119,7 @@ def _phase_route(ctx: RaceContext, phase, nodes, guess_nodes_m, with_heading: bo
     n = phase.tau.size
     if phase.movable:
         splines = ctx.splines
-        grade = splines.interval_grade_rad(nodes)
+        grade = splines.interval_grade_rad(nodes, guess_nodes_m)
         middle = 0.5 * (nodes[:, 1:] + nodes[:, :-1])
         heading = splines.heading_deg(nodes) if with_heading else ca.DM.zeros(1, n)
         mid_heading = splines.heading_deg(middle) if with_heading else ca.DM.zeros(1, n - 1)
@@ -172,7 +172,10 @@ def _phase_bounds(
     elif phase.end.kind == "stop" and math.isfinite(close):
         time_high[-1] = close - ctx.stops[phase.end.stop].duration_s
     limit = ctx.speed_limits(nodes_m)
-    return PhaseBounds(speed_low, speed_high, limit, energy_low, energy_high, time_low, time_high, floor, ceiling, offset, time_scale_s, zone)
+    return PhaseBounds(
+        speed_low, speed_high, limit, energy_low, energy_high, time_low, time_high, floor, ceiling, offset, time_scale_s, zone,
+        launch_ceiling=ctx.has_events,
+    )
 
 
 def build_race_nlp(

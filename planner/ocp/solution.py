@@ -12,12 +12,14 @@ battery, which keeps to the floor.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from ..plan import J_PER_WH, Plan
 from ..problem import Stretch, VehicleModel
 from .phases import RaceContext, link_charge
+from .transcriptions import launch_ceiling_j
 
 
 def _interleave(nodes, mids):
@@ -83,7 +85,7 @@ def with_midpoints(model: VehicleModel, stretch: Stretch, values: dict):
     return fine, fine_values
 
 
-def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j: float, capacity_j: float) -> Plan:
+def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j: float, capacity_j: float, in_days: bool = False) -> Plan:
     """A :class:`Plan` of one phase from the NLP's physical values.
 
     Parameters
@@ -94,6 +96,8 @@ def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j
         above the NLP's by the caller (charge given back at a link)
     max_energy_j : the battery's ceiling [J]
     capacity_j : the battery's capacity [J]
+    in_days : a phase of a race in days (its launch from rest keeps to the NLP's
+        ceiling row, :func:`planner.ocp.transcriptions.launch_ceiling_j`)
     """
     if "speed_mid" in values:
         stretch, values = with_midpoints(model, stretch, values)
@@ -145,8 +149,15 @@ def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j
                 bus[1:] + bus[:-1]
             )
         steps = np.maximum(offered, np.diff(values["energy"]))
+        launch_top = math.inf
+        if in_days and speed[0] <= 0.0 and not model.has_losses:
+            # a launch from rest spills what a full battery is offered until the drive
+            # draws more than the sun gives (the NLP's row): not credited when a link's
+            # charge is given back
+            launched = model.traction_energy_rate(per_interval["drive"][0], per_interval["regen"][0]) * speed[1] + bus[1]
+            launch_top = max(launch_ceiling_j(max_energy_j, dt[0], bus[0], launched), float(values["energy"][1]))
         for k, step in enumerate(steps):
-            energy[k + 1] = min(energy[k] + step, max(max_energy_j, energy[k]))
+            energy[k + 1] = min(energy[k] + step, max(max_energy_j, energy[k]), launch_top if k == 0 else math.inf)
         spill = np.maximum(energy[:-1] + offered - energy[1:], 0.0)
         curtailed = spill / np.maximum(dt, 1e-9)
         node_curtailed = np.r_[curtailed[0], 0.5 * (curtailed[1:] + curtailed[:-1]), curtailed[-1]]
@@ -190,7 +201,7 @@ def phase_plans(ctx: RaceContext, phases, nodes, phase_values) -> list[Plan]:
             taken = min(float(before.energy_j[-1]) + charge, max(ctx.max_energy_j, float(values["energy"][0])))
             values["energy"] = np.array(values["energy"], dtype=float)
             values["energy"][0] = max(taken, float(values["energy"][0]))
-        plans.append(build_plan(ctx.model, ctx.stretch(at), values, ctx.max_energy_j, ctx.capacity_j))
+        plans.append(build_plan(ctx.model, ctx.stretch(at), values, ctx.max_energy_j, ctx.capacity_j, in_days=ctx.has_events))
     return plans
 
 
