@@ -23,7 +23,7 @@ from helpers import CONSISTENCY_TOLERANCE, SPEED_TOLERANCE, WORK_TOLERANCE, driv
 from planner import Race
 from planner.cli import main
 from planner.ocp.phases import RaceClock
-from planner.replan import serve
+from planner.replan import NODE_MERGE_M, serve
 from planner.route import Route
 
 HILLY = Path(__file__).resolve().parents[1] / "routes" / "hilly_road.toml"
@@ -234,9 +234,12 @@ def test_warm_replan_in_days_keeps_the_optimal_arrival(two_days):
         rest = race.replan(plan.distance_m[k] / 1000.0, plan.soc[k], clock_at(race, plan.time_s[k]), speed_kph=plan.speed_mps[k] * 3.6, previous=plan)
         assert _warm_facts(rest) == (True, "used")
         # the plan's nodes from the car's place on (the check may split some further; a
-        # day's end solved again moves its phase's nodes by millimetres)
-        nodes = np.unique(rest.distance_m)
-        assert np.all(np.min(np.abs(np.unique(plan.distance_m[k:])[:, None] - nodes[None, :]), axis=1) <= 0.01)
+        # day's end solved again moves its phase's nodes by up to 11 mm, IPOPT's
+        # tolerance on its clock; a node off the plan's mesh is half an interval, at
+        # least 0.5 m, away); the layout drops a node closer than NODE_MERGE_M to an event
+        nodes, planned = np.unique(rest.distance_m), np.unique(plan.distance_m[k:])
+        kept = planned[np.r_[True, np.diff(planned) >= NODE_MERGE_M]]
+        assert np.all(np.min(np.abs(kept[:, None] - nodes[None, :]), axis=1) <= 0.1)
         assert_same_arrival(plan, rest, float(plan.time_s[k]))
         forward_check(rest, race)
     arrival = int(np.flatnonzero(np.isclose(plan.distance_m, stop.distance_m))[0])

@@ -552,15 +552,15 @@ def test_refined_solves_stopped_by_their_time_bound_end_in_a_clear_failure():
 
 
 def test_refinement_stops_where_it_stalls_far_outside_the_tolerance():
-    """The driver's stall rule (``refinement_stalls``): a Hermite-Simpson race in days at
-    its battery's ceiling stayed 11-20 % off through eight rounds (157 s) before its
+    """The driver's stall rule for Hermite-Simpson (``refinement_stalls``): a race in days
+    at its battery's ceiling stayed 11-20 % off through eight rounds (157 s) before its
     trapezoidal fallback planned.  This catches a rule that stops a converging refinement
     (halving, or slow but steady), one that stops near the tolerance (where the
     refinement towards half of it belongs), or one that never stops a flat sequence."""
     options = SolveOptions()
     assert refinement_stalls([0.18, 0.20, 0.19], options)          # the case above, stopped after two rounds
-    assert refinement_stalls([0.05, 0.04, 0.04], options)          # 20 % in two rounds is no convergence
+    assert refinement_stalls([0.10, 0.08, 0.08], options)          # 20 % in two rounds is no convergence
     assert not refinement_stalls([0.18, 0.20], options)            # two errors are not a trend
     assert not refinement_stalls([0.18, 0.09, 0.05], options)      # halving: converging
-    assert not refinement_stalls([0.03, 0.025, 0.02], options)     # a third less in two rounds: converging
-    assert not refinement_stalls([0.009, 0.009, 0.009], options)   # below 1 %: the node caps decide
+    assert not refinement_stalls([0.15, 0.12, 0.10], options)      # a third less in two rounds: converging
+    assert not refinement_stalls([0.036, 0.035, 0.035], options)   # below 5 %: such plans were seen to converge

@@ -85,11 +85,12 @@ class SolveOptions:
         crawling case took a second an iteration); the previous plan then stands
     floor_reserve_factor : reserve above the floor, as a multiple of the last re-simulated
         dip below it [-]
-    stall_error, stall_reduction : refinement stops when, after two rounds, the largest
-        re-simulation error is still above ``stall_error`` and no less than
-        ``stall_reduction`` times what it was two rounds before [-], [-] (a Hermite-Simpson
-        race in days with a battery at its ceiling stayed 11-20 % off through eight
-        rounds, 157 s, before its trapezoidal fallback planned in 26 s)
+    stall_error, stall_reduction : a Hermite-Simpson refinement (whose failure falls back
+        to the trapezoidal rule) stops when, after two rounds, the largest re-simulation
+        error is still above ``stall_error`` and no less than ``stall_reduction`` times
+        what it was two rounds before [-], [-] (a race in days with a battery at its
+        ceiling stayed 11-20 % off through eight rounds, 157 s, before its trapezoidal
+        fallback planned in 26 s; plans 1-4 % off after two rounds still converge)
     max_orderings : most orderings of events tried [-]
     phase_refine_share : share of a phase's intervals each failing measure may split [-]
     solvers : a :class:`SolverCache` shared by the solves of one race and its variants
@@ -111,7 +112,7 @@ class SolveOptions:
     refined_wall_time_factor: float = 20.0
     refined_min_wall_time_s: float = 30.0
     floor_reserve_factor: float = 1.5
-    stall_error: float = 1e-2
+    stall_error: float = 5e-2
     stall_reduction: float = 0.7
     max_orderings: int = 8
     phase_refine_share: float = 0.2
@@ -625,7 +626,7 @@ def _plans(ctx, solution: Solution):
 
 def refinement_stalls(errors, options: SolveOptions) -> bool:
     """Whether the refinement has stalled: after two rounds the largest re-simulation
-    error (``errors``, one per round, the first mesh's first [-]) is still above
+    error (``errors``: time, energy or floor dip, one per round, the first mesh's first [-]) is still above
     ``options.stall_error`` and has not fallen below ``options.stall_reduction`` times
     what it was two rounds before."""
     return len(errors) >= 3 and errors[-1] > options.stall_error and errors[-1] >= options.stall_reduction * errors[-3]
@@ -652,8 +653,8 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
         if check.within_tolerance:
             accepted = (solution, plans, check, round_index)
         worst = max(check.errors(bookkeeping))
-        errors.append(worst)
-        if refinement_stalls(errors, options):
+        errors.append(max(check.errors(False)))
+        if transcription.name == "hermite-simpson" and refinement_stalls(errors, options):
             # far outside the tolerance and not converging: more nodes will not mend it
             ctx.report("mesh round", round=round_index, nodes=solution.node_count, arrival_s=solution.arrival_s,
                        status=f"refinement stalls at {worst:.1e}", deviation=worst)

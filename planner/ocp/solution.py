@@ -241,6 +241,12 @@ def assemble(ctx: RaceContext, phases, plans) -> Plan:
         values = [getattr(p, item.name) for p in plans]
         if all(isinstance(v, np.ndarray) and v.shape == p.distance_m.shape for v, p in zip(values, plans)):
             arrays[item.name] = np.concatenate([np.asarray(v, dtype=float) for v in values])
+    # an event's arrival and departure are one place: a movable end's rounding (1e-9 m)
+    # would otherwise hide the event from whoever splits the plan at repeated distances
+    starts = np.cumsum([p.distance_m.size for p in plans])[:-1]
+    distance = arrays["distance_m"]
+    close = np.abs(distance[starts] - distance[starts - 1]) <= 1e-6
+    distance[starts[close]] = distance[starts[close] - 1]
     day_index = np.concatenate([np.full(p.distance_m.size, _day_number(ctx, f.day), dtype=int) for p, f in zip(plans, phases)])
     return MultiDayPlan(
         **arrays,
