@@ -170,8 +170,10 @@ show(figure)
 # `routes/wsc_losses.toml` is the same race and car with the losses teams model (its
 # comments cite the values): a motor loss model in place of the 95 % / 80 % efficiencies,
 # the pack behind its internal resistance, and an array that loses efficiency as it warms.
-# Each loss is taken out in turn and the race planned again, at 20 km steps so that the
-# five plans take well under a minute (the mesh is refined where the check asks).
+# The motor's losses are taken out, then all of them, and the race planned again, at 20 km
+# steps so that the three plans take well under a minute (the mesh is refined where the
+# check asks); `without(with_losses, "battery")` and `without(with_losses, "array")` take
+# out the pack's resistance or the array's warming alone the same way.
 
 # %%
 import tomllib
@@ -203,8 +205,7 @@ def without(data, loss):
 
 plans = {}
 for name, data in [("all losses", with_losses), ("no motor losses", without(with_losses, "motor")),
-                   ("no pack resistance", without(with_losses, "battery")),
-                   ("cool array", without(with_losses, "array")), ("none", without(with_losses, "all"))]:
+                   ("none", without(with_losses, "all"))]:
     plans[name] = planner.Race.from_dict(data, source=losses_path).solve()
 reference = plans["none"].total_time_s
 for name, one in plans.items():
