@@ -657,7 +657,7 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
         if transcription.name == "hermite-simpson" and refinement_stalls(errors, options):
             # far outside the tolerance and not converging: more nodes will not mend it
             ctx.report("mesh round", round=round_index, nodes=solution.node_count, arrival_s=solution.arrival_s,
-                       status=f"refinement stalls at {worst:.1e}", deviation=worst)
+                       status=f"refinement stalls at {errors[-1]:.1e}", deviation=errors[-1])
             break
         accelerate = False
         if worst <= 0.5 * checks.RESIMULATION_TOLERANCE or (acceleration is not None and worst <= checks.RESIMULATION_TOLERANCE):
