@@ -173,6 +173,19 @@ def test_turned_off_by_the_environment(cache, monkeypatch, capfd):
     assert _calls(cache[1]) == 0 and "planner:" not in capfd.readouterr().err
 
 
+def test_an_interpreted_function_built_again_is_the_same_object(cache, monkeypatch):
+    """Interpreted, a function built again with the same structure (the next mesh, ordering,
+    sweep case or re-plan) is the process's one object of that structure, so CasADi's
+    derivatives of it are made once; a function of another structure is its own.
+    Catches: every NLP build making the interval functions' derivatives anew."""
+    monkeypatch.setenv("SOLAR_PLANNER_COMPILED", "0")
+    first = compiled(_small_function())
+    assert compiled(_small_function()) is first
+    x = ca.SX.sym("x", 3)
+    other = ca.Function("small", [x, ca.SX.sym("y", 2, 2), ca.SX.sym("parameters", 4)], [x[0], x[1:]])
+    assert compiled(other) is other
+
+
 @needs_compiler
 def test_by_default_a_function_is_compiled_once_it_is_called_often(cache, monkeypatch):
     """Unset ``SOLAR_PLANNER_COMPILED``: a function asked for with fewer than ``MIN_USES``

@@ -97,6 +97,8 @@ class _State:
     #: compiled functions by the digest of their serialized form: a function built again
     #: (the next mesh, the next case) is the same object, with the derivatives made already
     made: dict = {}
+    #: interpreted functions by the same digest, for the same reason
+    shared: dict = {}
     #: calls per NLP evaluation asked for so far, by the same digest
     uses: dict = {}
     counts = {"compiled": 0, "interpreted": 0}
@@ -178,9 +180,16 @@ def _tell(reason: str) -> None:
         print(f"planner: {reason}; the NLP's functions are evaluated by CasADi's interpreter (slower).", file=sys.stderr)
 
 
-def _interpreted(function: ca.Function) -> ca.Function:
+def _interpreted(function: ca.Function, digest: str) -> ca.Function:
+    """The one interpreted function of this serialized form in the process: CasADi makes
+    a function's derivatives once per object, and they cost most of an NLP's build."""
     _State.counts["interpreted"] += 1
-    return function
+    kept = _State.shared.get(digest)
+    if kept is None:
+        if len(_State.shared) >= MEMORY:
+            _State.shared.pop(next(iter(_State.shared)))
+        kept = _State.shared[digest] = function
+    return kept
 
 
 def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
@@ -196,18 +205,18 @@ def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
         over) [-]; the default compiles it at once
     """
     mode = _mode()
-    if mode == "off":
-        return _interpreted(function)
     folder = cache_folder()
     digest = hashlib.sha256(f"{folder}\0{_compiler()}\0{function.serialize()}".encode()).hexdigest()
+    if mode == "off":
+        return _interpreted(function, digest)
     # the uses add up over the phases of a race and its builds (orderings, meshes, cases)
     _State.uses[digest] = _State.uses.get(digest, 0) + int(uses)
     if mode == "auto" and _State.uses[digest] < MIN_USES:
-        return _interpreted(function)
+        return _interpreted(function, digest)
     reason = _why_not()
     if reason is not None:
         _tell(reason)
-        return _interpreted(function)
+        return _interpreted(function, digest)
     made = _State.made.get(digest)
     if made is None:
         try:
@@ -222,7 +231,7 @@ def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
             else:
                 _State.failure = f"compiling failed ({type(error).__name__}: {str(error).splitlines()[0]})"
             _tell(_State.failure)
-            return _interpreted(function)
+            return _interpreted(function, digest)
         if len(_State.made) >= MEMORY:
             _State.made.pop(next(iter(_State.made)))
         _State.made[digest] = made
@@ -250,5 +259,6 @@ def reset() -> None:
     _State.failure = None
     _State.told = False
     _State.made.clear()
+    _State.shared.clear()
     _State.uses.clear()
     _State.counts.update(compiled=0, interpreted=0)

@@ -50,7 +50,7 @@ from .guesses import (
 from .nlp import build_race_nlp, pack_guess, solved_phases
 from .phases import DEADLINE, MIN_PHASE_M, Event, RaceContext, describe_ordering, phase_boundary, phases_of, position
 from .parameters import RaceParameters, scenario_value
-from .program import SUCCESS, Scales, describe_status, ipopt_options, run_solver
+from .program import SUCCESS, Scales, build_solver, describe_status, ipopt_options, run_solver
 from .sensitivity import exchange_rates
 from .solution import assemble, phase_plans, summaries
 from .transcriptions import Trapezoidal, transcription_named
@@ -288,7 +288,7 @@ class SolverCache:
         key = mesh + (repr(sorted(options.items())),)
         solver = self._solvers.get(key)
         if solver is None:
-            solver = ca.nlpsol("race", "ipopt", self._builders[mesh].nlp, options)
+            solver = build_solver(self._builders[mesh].nlp, options)
             self._solvers[key] = solver
             self.builds += 1
             while len(self._solvers) > self.size:
@@ -405,9 +405,9 @@ def solve_mesh(ctx, ordering, phases, nights, starts, transcription, scales, run
         problem = build_race_nlp(ctx, phases, guesses, guessed_nights, scales, transcription, reserve_j, layout)
         if cache is not None and cache.rebuild and builder is not None and _same_program(builder, problem):
             optimum = cache.optimum(mesh) if start.warm else None
-            solver = ca.nlpsol("race", "ipopt", problem.nlp, options if optimum is None else dict(options, **WARM_START_IPOPT))
+            solver = build_solver(problem.nlp, options if optimum is None else dict(options, **WARM_START_IPOPT))
         elif cache is None:
-            solver = ca.nlpsol("race", "ipopt", problem.nlp, options)
+            solver = build_solver(problem.nlp, options)
         else:
             if builder is None or not _same_program(builder, problem):
                 if builder is not None:  # laid otherwise after all: this race's own NLP

@@ -21,6 +21,7 @@ IPOPT options (and why):
 from __future__ import annotations
 
 import signal
+from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -186,6 +187,25 @@ def interruptible():
     finally:
         if installed:
             signal.signal(signal.SIGINT, previous)
+
+
+#: Solvers built last, held so that the derivatives CasADi made for them (kept by the
+#: interval functions only as long as something uses them) serve the next build.
+_RECENT_SOLVERS: deque = deque(maxlen=2)
+
+
+def build_solver(nlp: dict, options: dict):
+    """IPOPT through ``casadi.nlpsol`` for ``nlp`` with ``options``.
+
+    A refinement round, an ordering, a sweep case or a re-plan lays a new NLP of the same
+    interval functions (one object per structure in the process,
+    :mod:`planner.ocp.compiled`); CasADi keeps a function's derivatives only while a
+    solver refers to them, so the last solvers are held here, and the next build reuses
+    their derivatives instead of making them again (most of a build's time).
+    """
+    solver = ca.nlpsol("race", "ipopt", nlp, options)
+    _RECENT_SOLVERS.append(solver)
+    return solver
 
 
 def run_solver(solver, arguments: dict) -> tuple[dict, dict]:

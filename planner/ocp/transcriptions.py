@@ -383,12 +383,12 @@ class HermiteSimpson(Transcription):
         stopping = bounds.speed_high[-1] <= 0.0 and (n > 2 or not standing)
         pieces = []
         if standing:
-            first = hermite_simpson_interval(model, route.with_heading, at_rest=True)
+            first = compiled(hermite_simpson_interval(model, route.with_heading, at_rest=True), uses=1)
             pieces.append(with_numbers(first, [a[:, 0] for a in arguments]))
             arguments = [a[:, 1:] for a in arguments]
         tail = None
         if stopping:
-            last = hermite_simpson_interval(model, route.with_heading, at_rest=True)
+            last = compiled(hermite_simpson_interval(model, route.with_heading, at_rest=True), uses=1)
             tail = with_numbers(last, [a[:, -1] for a in arguments])
             arguments = [a[:, :-1] for a in arguments]
         count = arguments[0].shape[1]
