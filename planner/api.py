@@ -33,7 +33,7 @@ from .limits import top_speed_bound_mps
 from .plan import Plan
 from .replan import (
     CarState, MidRaceStart, PreviousLayout, PreviousValues, check_state, departure, layout_use, read_previous_plan,
-    rest_of_route, rest_of_scenario, shift_plan, warm_speed_function,
+    rest_of_route, rest_of_scenario, shift_plan, warm_speed_function, whole_route_model,
 )
 from .route import Route, load_builtin_route, load_route
 from .scenario import Scenario, load_scenario, scenario_from_dict
@@ -214,6 +214,9 @@ def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=N
             break
     for weather in (ctx.model.solar_model, ctx.model.wind_model):
         getattr(weather, "check_plan_times", lambda time_s: None)(plan.time_s)
+    plan.models = (route, ctx.model.solar_model, ctx.model.wind_model)
+    if start is not None:  # the rest's models are the whole route's, read further along it
+        plan.models = (start.full_route, *(whole_route_model(model) for model in plan.models[1:]))
     return plan
 
 

@@ -112,6 +112,8 @@ class Plan:
     race_start : the race's start with its UTC offset (the clock of ``clock_local``), or None
     scenario_name : the scenario file's name without its suffix, or None
     scenario, route : the scenario and (whole) route planned, for the driver's sheet, or None
+    models : (route, solar model, wind model) the plan was solved with, so that the driver's
+        sheet drives in the same sun and wind without tabulating them again, or None
     status : "optimal" or why there is no plan
     summary_extra : further summary entries (solver, re-simulation, days, stops)
     """
@@ -143,6 +145,7 @@ class Plan:
     scenario_name: str | None = None
     scenario: object = field(default=None, repr=False)
     route: object = field(default=None, repr=False)
+    models: object = field(default=None, repr=False)
     summary_extra: dict = field(default_factory=dict)
 
     # ---- derived ---------------------------------------------------------------

@@ -88,6 +88,12 @@ class _Offset:
         return getattr(self.base, name)
 
 
+def whole_route_model(model):
+    """The whole route's model that ``model`` reads further along (``model`` itself where it
+    reads the route as it is)."""
+    return model.base if isinstance(model, _Offset) else model
+
+
 class OffsetSolar(_Offset):
     """A sun model read ``offset_m`` further along the whole route (the rest of a race)."""
 

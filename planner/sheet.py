@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -44,6 +45,8 @@ SHEET_FINE_REACH_M = 600.0
 SHEET_SUBSTEPS = 2
 #: The most the sheet's speeds are lowered to keep the battery, whole km/h [km h^-1].
 SHEET_MAX_LOWERING_KPH = 16
+#: How far past the plan's arrival the sheet's sun must reach [s].
+SHEET_HORIZON_MARGIN_S = 2 * 86400.0
 
 
 @dataclass
@@ -162,13 +165,14 @@ def drive_sheet(plan, segments, ctx) -> dict:
     -------
     dict: ``arrival_difference_s`` (sheet minus plan) [s], ``final_soc``,
     ``final_soc_difference`` [-], ``min_soc`` [-], ``above_floor`` and ``final_soc_met``,
-    ``day_close_overrun_s`` (latest arrival at a day's end after the plan's) [s]
+    ``day_close_overrun_s`` (latest arrival at a day's end after the plan's) [s],
+    ``latest_time_s`` (the latest clock driven, since the race start) [s]
     """
     route, model = ctx.route, ctx.model
     edges = phase_edges(plan)
     stops = plan.summary_extra.get("stops", [])
     time_s, energy_j = float(plan.time_s[0]), float(plan.energy_j[0])
-    lowest, overrun = energy_j, 0.0
+    lowest, overrun, latest = energy_j, 0.0, time_s
     heading = route.heading_at if route.has_coordinates else None
     for index, (first, last) in enumerate(edges):
         a, b = float(plan.distance_m[first]), float(plan.distance_m[last])
@@ -197,6 +201,7 @@ def drive_sheet(plan, segments, ctx) -> dict:
         )
         lowest = min(lowest, float(np.min(run.energy_j)))
         arrival, energy_j = run.final_time_s, run.final_energy_j
+        latest = max(latest, arrival)
         if index == len(edges) - 1:
             time_s = arrival
             break
@@ -220,6 +225,7 @@ def drive_sheet(plan, segments, ctx) -> dict:
         "above_floor": bool(lowest >= ctx.min_energy_j - 1e-6 * capacity),
         "final_soc_met": bool(final_soc >= battery.final_soc - 1e-6),
         "day_close_overrun_s": overrun,
+        "latest_time_s": latest,
         "method": "the sheet's speeds as piecewise constant targets joined by the car's acceleration and braking limits, re-simulated",
     }
 
@@ -237,16 +243,30 @@ def lowered_to_the_battery(plan, segments, ctx, check):
 
     low, high = 0, SHEET_MAX_LOWERING_KPH
     best = (high, lowered(high), drive_sheet(plan, lowered(high), ctx))
-    if not keeps(best[2]):
-        return best
-    while high - low > 1:
+    latest = max(check["latest_time_s"], best[2]["latest_time_s"])
+    while keeps(best[2]) and high - low > 1:
         middle = (low + high) // 2
         result = drive_sheet(plan, lowered(middle), ctx)
+        latest = max(latest, result["latest_time_s"])
         if keeps(result):
             high, best = middle, (middle, lowered(middle), result)
         else:
             low = middle
+    best[2]["latest_time_s"] = latest  # every drive's, so the caller knows what the sun had to reach
     return best
+
+
+def sheet_context(plan):
+    """The race's context on the whole route, to drive a plan's sheet in: on the sun and wind
+    the plan was solved with, else on the scenario's own, tabulated
+    :data:`SHEET_HORIZON_MARGIN_S` past the plan's arrival (a second or more of sun tables
+    on a long route)."""
+    horizon_s = float(plan.time_s[-1]) + SHEET_HORIZON_MARGIN_S
+    if plan.models is not None:
+        route, solar, wind = plan.models
+        if route is plan.route:
+            return race_context(plan.scenario, plan.route, None, float(getattr(solar, "horizon_s", horizon_s)), solar, wind)
+    return race_context(plan.scenario, plan.route, None, horizon_s)
 
 
 def driver_sheet(plan, sheet_km: float = 5.0, ctx=None) -> Sheet:
@@ -259,8 +279,22 @@ def driver_sheet(plan, sheet_km: float = 5.0, ctx=None) -> Sheet:
     sheet_km : segment length [km]
     ctx : the race's context on the whole route; built from the plan's scenario when None
     """
-    if ctx is None:
-        ctx = race_context(plan.scenario, plan.route, None, float(plan.time_s[-1]) + 2 * 86400.0)
+    own_context = ctx is None
+    ctx = sheet_context(plan) if own_context else ctx
+    sheet = _sheet(plan, sheet_km, ctx)
+    if own_context and sheet.check["latest_time_s"] > _sun_reach_s(ctx):
+        # a sheet slower than the sun the plan was solved in reaches: drive it in the scenario's own
+        sheet = _sheet(plan, sheet_km, race_context(plan.scenario, plan.route, None, sheet.check["latest_time_s"] + SHEET_HORIZON_MARGIN_S))
+    del sheet.check["latest_time_s"]
+    return sheet
+
+
+def _sun_reach_s(ctx) -> float:
+    """The latest clock since the race start that the context's sun has values for [s]."""
+    return float(getattr(ctx.model.solar_model, "valid_time_s", (0.0, math.inf))[1])
+
+
+def _sheet(plan, sheet_km: float, ctx) -> Sheet:
     segments = sheet_segments(plan, sheet_km, plan.route.speed_limit_changes())
     notes = event_notes(plan)
     edges = phase_edges(plan)

@@ -20,7 +20,8 @@ import pytest
 
 from helpers import solar_power_of
 from planner import Race, physics
-from planner.sheet import event_notes, sheet_segments
+from planner.environment import race_context
+from planner.sheet import driver_sheet, event_notes, sheet_segments
 
 ROOT = Path(__file__).resolve().parents[1]
 START = "2024-05-01T09:00:00+02:00"
@@ -212,3 +213,28 @@ def test_a_hilly_sheet_is_lowered_just_enough_to_keep_the_battery(tmp_path):
     fewer = drive_sheet(plan, one_less, ctx)
     assert not (fewer["above_floor"] and fewer["final_soc_met"]), "one km/h less lowering would do"
     assert f"speeds {check['lowered_kph']} km/h below the plan's" in rows[-1]["note"]
+
+
+def test_a_replans_sheet_is_driven_in_the_sun_where_the_car_is(tmp_path):
+    """A re-plan's sheet is driven on the whole route in the sun the re-plan was solved in
+    (not tabulated again): its check must equal the same sheet driven in the scenario's sun
+    built anew.  The sun here grows along the road (a forecast table by distance, 300 W at
+    the start to 1,300 W at the finish), so a sun read at the wrong place shows.  Catches:
+    the sheet driven in the rest's sun with the car's distance added twice (the rest's
+    models read the whole route further along), or in the wrong race's sun."""
+    table = tmp_path / "sun.csv"
+    table.write_text("distance_km,time_h,power_w\n" + "".join(
+        f"{km},{hour},{300.0 + 1000.0 * km / 60.0}\n" for km in (0, 30, 60) for hour in (0, 48)))
+    race = Race.from_toml(ROOT / "routes" / "hilly_road.toml", {"race.start": START, "solar.model": "table", "solar.file": str(table)})
+    plan = race.solve()
+    k = int(np.argmin(np.abs(plan.distance_m - 30_000.0)))
+    clock = race.scenario.race.start + dt.timedelta(seconds=float(plan.time_s[k]))
+    rest = race.replan(float(plan.distance_m[k]) / 1000.0, float(plan.soc[k]), clock, previous=plan)
+    written = driver_sheet(rest).check
+    own = race_context(rest.scenario, rest.route, None, float(rest.time_s[-1]) + 2 * 86400.0)
+    anew = driver_sheet(rest, ctx=own).check
+    print(f"\nre-plan's sheet: final SOC {written['final_soc']:.6f}, arrival {written['arrival_difference_s']:+.3f} s; "
+          f"in the sun built anew {anew['final_soc']:.6f}, {anew['arrival_difference_s']:+.3f} s")
+    assert written["final_soc"] == pytest.approx(anew["final_soc"], abs=1e-9)
+    assert written["min_soc"] == pytest.approx(anew["min_soc"], abs=1e-9)
+    assert written["arrival_difference_s"] == pytest.approx(anew["arrival_difference_s"], abs=1e-6)
