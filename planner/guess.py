@@ -32,7 +32,6 @@ def speed_envelope(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     stretch : route at the nodes
     boundary : boundary conditions (start and finish speeds)
     """
-    car = model.car
     s = stretch.distance_m
     v = np.asarray(stretch.speed_limit_mps, dtype=float).copy()
     if boundary.initial_speed_mps is not None:
@@ -42,12 +41,12 @@ def speed_envelope(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
         v[-1] = min(finish, v[-1])
     ds = np.diff(s)
     mass = model.effective_mass
-    brakes = car.max_brake_force_n + (car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
+    brakes = model.full_braking_force
     load = _road_load_table(model, stretch, float(np.max(v)))
     # the passes are sequential: Python floats and lists are several times faster here
     v, ds = v.tolist(), ds.tolist()
     for k in range(len(ds)):
-        reachable = v[k] ** 2 + 2.0 * ds[k] * (_full_drive_force(car, v[k]) - load(k, v[k])) / mass
+        reachable = v[k] ** 2 + 2.0 * ds[k] * (model.full_drive_force(v[k]) - load(k, v[k])) / mass
         v[k + 1] = min(v[k + 1], math.sqrt(max(reachable, CREEP_SPEED**2)))
     first_free = 0 if boundary.initial_speed_mps is None else 1
     for k in range(len(ds) - 1, first_free - 1, -1):
@@ -74,12 +73,6 @@ def _road_load_table(model: VehicleModel, stretch: Stretch, top_speed_mps: float
         return row[i] + (x - i) * (row[i + 1] - row[i])
 
     return load
-
-
-def _full_drive_force(car, speed_mps: float) -> float:
-    """The motor's largest wheel force at a speed [N]: its force limit, or its power limit
-    at the speed (taken as at least the creep speed)."""
-    return min(car.max_drive_force_n, car.max_drive_power_w / max(speed_mps, CREEP_SPEED))
 
 
 def _fixed_finish_speed(boundary: Boundary):
@@ -125,7 +118,7 @@ def boundary_ramps(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
         rising = np.zeros(s.size)
         rising[-1] = finish
         for k in range(s.size - 2, -1, -1):
-            gain = _full_drive_force(model.car, rising[k + 1]) - load(k + 1, rising[k + 1])
+            gain = model.full_drive_force(rising[k + 1]) - load(k + 1, rising[k + 1])
             rising[k] = np.sqrt(max(rising[k + 1] ** 2 - 2.0 * ds[k] * gain / mass, 0.0))
             if rising[k] <= 0.0:
                 break
@@ -171,8 +164,7 @@ def node_controls(model: VehicleModel, stretch: Stretch, speed: np.ndarray, time
     resisting = model.resisting_force(speed, stretch.grade_rad, s, time, stretch.heading_deg)
     interval = model.effective_mass * np.diff(speed**2) / (2.0 * ds) + 0.5 * (resisting[1:] + resisting[:-1])
     net = np.r_[interval[0], 0.5 * (interval[1:] + interval[:-1]), interval[-1]]
-    drive = np.clip(net, 0.0, car.max_drive_force_n)
-    drive = np.minimum(drive, car.max_drive_power_w / np.maximum(speed, 1e-3))
+    drive = np.minimum(np.maximum(net, 0.0), model.full_drive_force(speed, creep_mps=1e-3))
     braking = np.maximum(-net, 0.0)
     regen_limit = car.max_regen_force_n if car.regen_efficiency > 0 else 0.0
     regen = np.minimum(braking, regen_limit)
@@ -189,8 +181,7 @@ def interval_controls(model: VehicleModel, stretch: Stretch, speed: np.ndarray, 
     s = stretch.distance_m
     resisting = model.resisting_force(speed, stretch.grade_rad, s, time, stretch.heading_deg)
     net = model.effective_mass * np.diff(speed**2) / (2.0 * np.diff(s)) + 0.5 * (resisting[1:] + resisting[:-1])
-    top_speed = np.maximum(np.maximum(speed[1:], speed[:-1]), 1e-3)
-    drive = np.minimum(np.clip(net, 0.0, car.max_drive_force_n), car.max_drive_power_w / top_speed)
+    drive = np.minimum(np.maximum(net, 0.0), model.full_drive_force(np.maximum(speed[1:], speed[:-1]), creep_mps=1e-3))
     braking = np.maximum(-net, 0.0)
     regen = np.minimum(braking, car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
     brake = np.minimum(braking - regen, car.max_brake_force_n)

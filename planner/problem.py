@@ -259,6 +259,23 @@ class VehicleModel:
         """Constant electrical load [W]."""
         return self.numbers["aux_power_w"]
 
+    # ---- the motor's and the brakes' limits ------------------------------------------
+    def full_drive_force(self, speed_mps, creep_mps: float = CREEP_SPEED):
+        """The motor's largest wheel force [N] at ``speed_mps`` [m s^-1]: its force limit,
+        or its power limit at the speed, taken as at least ``creep_mps`` [m s^-1] (a float
+        for a float, an array for an array)."""
+        car = self.car
+        if isinstance(speed_mps, float):
+            return min(car.max_drive_force_n, car.max_drive_power_w / max(speed_mps, creep_mps))
+        return np.minimum(car.max_drive_force_n, car.max_drive_power_w / np.maximum(speed_mps, creep_mps))
+
+    @property
+    def full_braking_force(self) -> float:
+        """The largest force that slows the car [N]: the brakes and, where it recovers
+        anything, the regeneration."""
+        car = self.car
+        return car.max_brake_force_n + (car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
+
     # ---- which losses the car has ---------------------------------------------------
     @property
     def has_motor_losses(self) -> bool:

@@ -29,7 +29,6 @@ import time as _time
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 
-import casadi as ca
 import numpy as np
 
 from ..errors import InfeasibleError, SolverFailure

@@ -161,12 +161,11 @@ def guess_phases(ctx: RaceContext, phases, nights: dict, start: Start, transcrip
 def check_climbable(model: VehicleModel, stretch, min_speed_mps: float = 0.0) -> None:
     """Raise InfeasibleError when a grade needs more force than the motor has at creeping
     speed (or, with a least speed, at that speed)."""
-    car = model.car
     for speed, what in ((1.0, "at creeping speed"), (min_speed_mps, f"at race.min_speed_kph = {min_speed_mps * 3.6:g} km/h")):
         if speed <= 0.0:
             continue
         needed = model.resisting_force(np.full(stretch.distance_m.size, speed), stretch.grade_rad, stretch.distance_m)
-        available = min(car.max_drive_force_n, car.max_drive_power_w / speed)
+        available = model.full_drive_force(float(speed), creep_mps=0.0)
         worst = int(np.argmax(needed))
         if needed[worst] > available:
             raise InfeasibleError(
@@ -360,18 +359,17 @@ def rest_to_rest_loss_s(model: VehicleModel, speed_mps: float, steps: int = 64) 
     """Time a stretch from rest to rest loses against cruising through it at ``speed_mps``
     on the level: the launch at the motor's force and power, the stop at the brakes' and
     the regeneration's force [s] (inf when the car cannot reach that speed)."""
-    car, mass = model.car, model.effective_mass
+    mass = model.effective_mass
     speed = np.linspace(0.0, speed_mps, steps + 1)[1:]
     middle = speed - 0.5 * speed_mps / steps
-    push = np.minimum(car.max_drive_force_n, car.max_drive_power_w / np.maximum(middle, 1e-6))
+    push = model.full_drive_force(middle, creep_mps=1e-6)
     net = push - np.asarray(model.resisting_force(middle, 0.0), dtype=float) * np.ones_like(middle)
     if np.any(net <= 0.0):
         return math.inf
     dv = speed_mps / steps
     # t = int m dv / F and d = int m v dv / F; the loss is t - d / v
     launch = float(np.sum(mass * dv / net) - np.sum(mass * middle * dv / net) / speed_mps)
-    brake = car.max_brake_force_n + (car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
-    return launch + 0.5 * mass * speed_mps / max(brake, 1e-6)
+    return launch + 0.5 * mass * speed_mps / max(model.full_braking_force, 1e-6)
 
 
 def simulate_cruise(ctx: RaceContext, cruise_mps: float, cautious: bool = False) -> CruiseRun:

@@ -79,13 +79,13 @@ def ramp_lengths_m(ctx: RaceContext) -> tuple[float, float]:
     target = ctx.min_speed_mps
     if target <= 0.0:
         return 0.0, 0.0
-    model, car = ctx.model, ctx.model.car
+    model = ctx.model
     speeds = np.linspace(0.0, target, 65)
     middle = 0.5 * (speeds[1:] + speeds[:-1])
     resisting = np.asarray(model.resisting_force(middle, 0.0), dtype=float)
-    push = np.minimum(car.max_drive_force_n, car.max_drive_power_w / np.maximum(middle, CREEP_SPEED)) - resisting
+    push = model.full_drive_force(middle) - resisting
     launch = float(np.sum(model.effective_mass * middle * np.diff(speeds) / np.maximum(push, 1e-3)))
-    brakes = car.max_brake_force_n + (car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
+    brakes = model.full_braking_force
     stop = model.effective_mass * target**2 / (2.0 * max(brakes, 1.0))
     return 2.0 * launch + 10.0, 2.0 * stop + 10.0
 
