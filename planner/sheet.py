@@ -232,27 +232,35 @@ def drive_sheet(plan, segments, ctx) -> dict:
 
 def lowered_to_the_battery(plan, segments, ctx, check):
     """The sheet's speeds lowered by the fewest whole km/h, all alike, for which the sheet,
-    driven, keeps the battery above its floor and at its final SOC (bisection: a slower
-    sheet never draws more); (lowering [km h^-1], segments, its check).  Where even
-    :data:`SHEET_MAX_LOWERING_KPH` is not enough, that lowering and its check are returned."""
+    driven, keeps the battery above its floor and at its final SOC; (lowering [km h^-1],
+    segments, its check).  The lowering doubles from 1 km/h until one keeps the battery,
+    then bisects (a slower sheet never draws more): a sheet that needs 1 km/h, the usual
+    case, is driven twice in all.  Where even :data:`SHEET_MAX_LOWERING_KPH` is not
+    enough, that lowering and its check are returned."""
     def lowered(by):
         return [(index, a, b, max(speed - by, 1)) for index, a, b, speed in segments]
 
     def keeps(result):
         return result["above_floor"] and result["final_soc_met"]
 
-    low, high = 0, SHEET_MAX_LOWERING_KPH
-    best = (high, lowered(high), drive_sheet(plan, lowered(high), ctx))
-    latest = max(check["latest_time_s"], best[2]["latest_time_s"])
-    while keeps(best[2]) and high - low > 1:
-        middle = (low + high) // 2
-        result = drive_sheet(plan, lowered(middle), ctx)
-        latest = max(latest, result["latest_time_s"])
-        if keeps(result):
-            high, best = middle, (middle, lowered(middle), result)
+    drives = [check]
+
+    def drive(by):
+        result = drive_sheet(plan, lowered(by), ctx)
+        drives.append(result)
+        return by, lowered(by), result
+
+    low, best = 0, drive(1)
+    while not keeps(best[2]) and best[0] < SHEET_MAX_LOWERING_KPH:
+        low, best = best[0], drive(min(2 * best[0], SHEET_MAX_LOWERING_KPH))
+    while keeps(best[2]) and best[0] - low > 1:
+        middle = drive((low + best[0]) // 2)
+        if keeps(middle[2]):
+            best = middle
         else:
-            low = middle
-    best[2]["latest_time_s"] = latest  # every drive's, so the caller knows what the sun had to reach
+            low = middle[0]
+    # every drive's latest clock, so that the caller knows what the sun had to reach
+    best[2]["latest_time_s"] = max(result["latest_time_s"] for result in drives)
     return best
 
 
