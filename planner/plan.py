@@ -206,10 +206,12 @@ class Plan:
         ("elevation_m", "elevation_m", "{:.3f}"),
         ("grade_percent", None, "{:.4f}"),
         ("speed_limit_kph", None, "{:.3f}"),
-        ("drive_force_n", None, "{:.4f}"),
-        ("motor_drive_force_n", "drive_force_n", "{:.4f}"),
-        ("regen_force_n", "regen_force_n", "{:.4f}"),
-        ("brake_force_n", "brake_force_n", "{:.4f}"),
+        # forces to the micronewton: a warm re-plan from the folder starts IPOPT at them, and
+        # an idle force rounded onto its bound of 0 cost the WSC's rest 20 iterations, not 7
+        ("drive_force_n", None, "{:.6f}"),
+        ("motor_drive_force_n", "drive_force_n", "{:.6f}"),
+        ("regen_force_n", "regen_force_n", "{:.6f}"),
+        ("brake_force_n", "brake_force_n", "{:.6f}"),
         ("battery_power_w", "battery_power_w", "{:.3f}"),
         ("solar_power_w", "solar_power_w", "{:.3f}"),
         ("drag_n", "drag_n", "{:.4f}"),
