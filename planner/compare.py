@@ -24,15 +24,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .api import replan
+from .api import load_route_for, replan
 from .errors import InputError, PlannerError
 from .plan import jsonable
 from .text import event_clock_iso
 
-if TYPE_CHECKING:
-    import pandas as pd
+from .problem import node_speed_limits
 from .replan import CarState, read_previous_plan
 from .scenario import load_scenario
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Columns of compare.csv, in order.
 COMPARE_COLUMNS = (
@@ -197,14 +199,18 @@ def compare(plan_dir, telemetry_path, scenario=None, reporter=None):
         return table, result, None
     if race_start is None:
         race_start = scenario.race.start
+    distance_m = float(last["distance_m"])
+    route = load_route_for(scenario)
+    # a car logged above the limit is re-planned from the limit: the plan keeps it from its first node
+    limit_mps = float(node_speed_limits(route, [distance_m], scenario.race.max_speed_kph)[0])
     state = CarState(
-        distance_m=float(last["distance_m"]),
+        distance_m=distance_m,
         soc=float(last["soc"]),
         clock=race_start + _dt.timedelta(seconds=float(last["time_s"])),
-        speed_mps=float(last["speed_kph"]) / 3.6,
+        speed_mps=min(float(last["speed_kph"]) / 3.6, limit_mps),
     )
     try:
-        rest = replan(scenario, state, options=None, previous=(profile, summary), reporter=reporter)
+        rest = replan(scenario, state, route, options=None, previous=(profile, summary), reporter=reporter)
     except InputError as error:
         raise InputError(f"{telemetry_path}: its last row cannot be re-planned from: {error}") from None
     except PlannerError as error:

@@ -38,12 +38,14 @@ from .ocp.phases import MIN_PHASE_M, Event, Phase, position
 from .route import Route
 from .environment import models_for
 from .ocp.phases import RaceClock
-from .problem import VehicleModel
+from .problem import VehicleModel, node_speed_limits
 
 #: A car within this of a control stop's distance is at that stop [m].
 AT_STOP_M = 50.0
 #: Shortest rest of a route that can be planned [m].
 SHORTEST_REST_M = 100.0
+#: How far above the speed limit at the car's place a given speed may be, rounding [km h^-1].
+SPEED_SLACK_KPH = 0.01
 #: A previous plan's speeds, lifted to this share of their median where the car was at
 #: rest (its events), make the warm start's guess [-].
 WARM_FLOOR_SHARE = 0.5
@@ -330,8 +332,28 @@ def check_state(scenario, route: Route, state: CarState) -> float:
         raise InputError(f"--clock {state.clock.isoformat()} is before race.start ({race.start.isoformat()}).")
     if race.objective == "distance" and since >= (race.end - race.start).total_seconds():
         raise InputError(f"--clock {state.clock.isoformat()} is not before race.end ({race.end.isoformat()}).")
-    if state.speed_mps is not None and state.speed_mps < 0.0:
-        raise InputError(f"--speed-kph {state.speed_mps * 3.6:g} is negative.")
+    if state.speed_mps is not None:
+        given = state.speed_mps * 3.6
+        if not np.isfinite(given):
+            raise InputError(f"--speed-kph {given:g} is not a speed; give the car's speed in km/h.")
+        if given < 0.0:
+            raise InputError(f"--speed-kph {given:g} is negative.")
+        limit = float(node_speed_limits(route, [state.distance_m], race.max_speed_kph)[0]) * 3.6
+        if given > limit + SPEED_SLACK_KPH:
+            # the plan keeps the limits from its first node on: it cannot start above them
+            raise InputError(
+                f"--speed-kph {given:g} is above the speed limit at km {state.distance_m / 1000.0:g} "
+                f"({limit:g} km/h, the route's and race.max_speed_kph); give at most that."
+            )
+    if state.served_s is not None:
+        minutes = state.served_s / 60.0
+        if not (np.isfinite(minutes) and minutes >= 0.0):
+            raise InputError(f"--served-min {minutes:g} is not a number of minutes at least 0.")
+        if stop_here(scenario, state.distance_m) is None:
+            raise InputError(
+                f"--served-min is given, but km {state.distance_m / 1000.0:g} is not at a control stop "
+                f"(within {AT_STOP_M:g} m of one); leave it out there."
+            )
     return since
 
 
@@ -376,6 +398,15 @@ def read_previous_plan(folder) -> tuple[dict[str, np.ndarray], dict | None]:
     for column in ("distance_m", "speed_mps", "time_s"):
         if column not in frame:
             raise InputError(f"{profile}: has no column {column}.")
+        values = pd.to_numeric(frame[column], errors="coerce")
+        bad = np.flatnonzero(~np.isfinite(values.to_numpy(dtype=float)))
+        if bad.size:
+            # the header is line 1
+            value = frame[column].iloc[bad[0]]
+            what = "is empty" if pd.isna(value) else f"{str(value)!r} is not a number"
+            raise InputError(f"{profile}: line {int(bad[0]) + 2}: {column} {what}.")
+    if len(frame) < 2:
+        raise InputError(f"{profile}: has fewer than two rows; give the folder of a plan written by solve or replan.")
     columns = {name: frame[name].to_numpy(dtype=float) for name in frame.columns if frame[name].dtype.kind in "fi"}
     summary = None
     summary_path = folder / "summary.json"

@@ -82,3 +82,20 @@ def test_telemetry_without_a_speed_column_is_exit_2(flat_plan, tmp_path, capsys)
     assert main(["compare", str(flat_plan), str(bad), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "no speed column" in error[0] and str(bad) in error[0]
+
+
+def test_a_car_logged_above_the_limit_is_replanned_from_the_limit(flat_plan, tmp_path):
+    """Telemetry whose last row is 5 km/h over the limit there (logging noise, or a car a
+    little fast): the comparison still re-plans, from the limit, which the plan keeps from
+    its first node.  Catches: race-day telemetry refused as bad input, or a re-plan that
+    starts above the limit."""
+    race = Race.from_toml(FLAT, {"race.start": START})
+    source = telemetry(flat_plan, tmp_path / "t.csv")
+    frame = pd.read_csv(source)
+    limit_kph = race.scenario.race.max_speed_kph
+    frame.loc[frame.index[-1], "speed_kph"] = limit_kph + 5.0
+    frame.to_csv(source, index=False)
+    _, result, rest = compare(flat_plan, source)
+    assert result["last"]["speed_kph"] == pytest.approx(limit_kph + 5.0)
+    assert rest.speed_mps[0] * 3.6 == pytest.approx(limit_kph, abs=1e-6)
+    forward_check(rest, race)

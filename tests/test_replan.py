@@ -200,11 +200,24 @@ def test_a_stop_is_served_inside_the_driving_windows():
         (["--at-km", "30", "--soc", "0.5", "--clock", "2024-05-01T08:20:00+02:00"], "before race.start"),
         (["--at-km", "30", "--soc", "0.5", "--clock", "noon"], "not an ISO 8601 time"),
         (["--at-km", "30", "--soc", "0.5", "--clock", "2024-05-01T09:20:00+02:00", "--from", "EMPTY"], "no profile.csv"),
+        (["--at-km", "30", "--soc", "0.5", "--clock", "2024-05-01T09:20:00+02:00", "--speed-kph", "nan"], "--speed-kph nan is not a speed"),
+        # hilly_road.toml caps the race at 100 km/h: a plan cannot start above the limit it keeps
+        (["--at-km", "30", "--soc", "0.5", "--clock", "2024-05-01T09:20:00+02:00", "--speed-kph", "140"], "above the speed limit at km 30"),
+        (["--at-km", "30", "--soc", "0.5", "--clock", "2024-05-01T09:20:00+02:00", "--served-min", "-3"], "--served-min -3"),
+        (["--at-km", "30", "--soc", "0.5", "--clock", "2024-05-01T09:20:00+02:00", "--served-min", "5"], "not at a control stop"),
+        (["--at-km", "30", "--soc", "0.5", "--clock", "2024-05-01T09:20:00+02:00", "--from", "GARBLED"], "line 3: distance_m 'abc' is not a number"),
+        (["--at-km", "30", "--soc", "0.5", "--clock", "2024-05-01T09:20:00+02:00", "--from", "ONE_ROW"], "fewer than two rows"),
     ],
 )
 def test_replan_bad_input_is_exit_2_with_one_sentence(arguments, words, tmp_path, capsys):
-    """Each bad state is refused before any solve: exit 2, one line naming the argument."""
-    arguments = [str(tmp_path) if a == "EMPTY" else a for a in arguments]
+    """Each bad state or previous plan is refused before any solve: exit 2, one line naming
+    the argument (or the file and line).  Catches: a traceback, a speed above the limit or a
+    wait at no stop silently dropped, a garbled previous plan read as a plan."""
+    previous = {"EMPTY": "", "GARBLED": "distance_m,speed_mps,time_s\n0,1,0\nabc,2,3\n", "ONE_ROW": "distance_m,speed_mps,time_s\n0,1,0\n"}
+    for name, text in previous.items():
+        if name in arguments and text:
+            (tmp_path / "profile.csv").write_text(text)
+    arguments = [str(tmp_path) if a in previous else a for a in arguments]
     code = main(["replan", str(HILLY), "--set", f"race.start={START}", *arguments, "--out", str(tmp_path / "out")])
     error = capsys.readouterr().err.strip().splitlines()
     assert code == 2
