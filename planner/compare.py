@@ -32,6 +32,7 @@ from .text import event_clock_iso
 from .problem import node_speed_limits
 from .replan import CarState, read_previous_plan
 from .scenario import load_scenario
+from .tables import number_column
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -77,17 +78,9 @@ def read_telemetry(path, race_start: _dt.datetime | None) -> pd.DataFrame:
     out = pd.DataFrame()
     for column, name, factor in ((distance, "distance_m", 1000.0 if distance == "distance_km" else 1.0),
                                  (speed, "speed_mps", 1 / 3.6 if speed == "speed_kph" else 1.0), ("soc", "soc", 1.0)):
-        values = pd.to_numeric(frame[column], errors="coerce")
-        bad = np.flatnonzero(~np.isfinite(values.to_numpy(dtype=float)))
-        if bad.size:
-            raise InputError(f"{path} line {int(bad[0]) + 2}: {column} {frame[column].iloc[bad[0]]!r} is not a number.")
-        out[name] = values.to_numpy(dtype=float) * factor
+        out[name] = number_column(frame, column, str(path)) * factor
     if clock == "time_s":
-        values = pd.to_numeric(frame["time_s"], errors="coerce").to_numpy(dtype=float)
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            raise InputError(f"{path} line {int(bad[0]) + 2}: time_s {frame['time_s'].iloc[bad[0]]!r} is not a number.")
-        out["time_s"] = values
+        out["time_s"] = number_column(frame, "time_s", str(path))
     else:
         if race_start is None:
             raise InputError(f"{path}: the plan has no race start to read ISO times against; give time_s instead.")
@@ -199,6 +192,9 @@ def compare(plan_dir, telemetry_path, scenario=None, reporter=None):
         return table, result, None
     if race_start is None:
         race_start = scenario.race.start
+    if race_start is None or race_start.utcoffset() is None:
+        result["replan"] = {"status": "not re-planned: the race has no race.start with a UTC offset, which a re-plan needs"}
+        return table, result, None
     distance_m = float(last["distance_m"])
     route = load_route_for(scenario)
     # a car logged above the limit is re-planned from the limit: the plan keeps it from its first node

@@ -36,6 +36,7 @@ import numpy as np
 from .errors import InputError
 from .ocp.phases import MIN_PHASE_M, Event, Phase, position
 from .route import Route
+from .tables import number_column
 from .environment import models_for
 from .ocp.phases import RaceClock
 from .problem import VehicleModel, node_speed_limits
@@ -398,13 +399,7 @@ def read_previous_plan(folder) -> tuple[dict[str, np.ndarray], dict | None]:
     for column in ("distance_m", "speed_mps", "time_s"):
         if column not in frame:
             raise InputError(f"{profile}: has no column {column}.")
-        values = pd.to_numeric(frame[column], errors="coerce")
-        bad = np.flatnonzero(~np.isfinite(values.to_numpy(dtype=float)))
-        if bad.size:
-            # the header is line 1
-            value = frame[column].iloc[bad[0]]
-            what = "is empty" if pd.isna(value) else f"{str(value)!r} is not a number"
-            raise InputError(f"{profile}: line {int(bad[0]) + 2}: {column} {what}.")
+        number_column(frame, column, str(profile))
     if len(frame) < 2:
         raise InputError(f"{profile}: has fewer than two rows; give the folder of a plan written by solve or replan.")
     columns = {name: frame[name].to_numpy(dtype=float) for name in frame.columns if frame[name].dtype.kind in "fi"}

@@ -1,14 +1,16 @@
 """Reading the project's small input tables: a file's lines and one numeric cell.
 
-Every table reader (the sun's and wind's tables, weather files, motor maps) reports a
-bad file in one sentence naming the file and the line; these two functions are where
-those sentences are made.
+Every table reader (the sun's and wind's tables, weather files, motor maps, telemetry and
+previous plans) reports a bad file in one sentence naming the file and the line; these
+functions are where those sentences are made.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+
+import numpy as np
 
 from .errors import InputError
 
@@ -50,3 +52,30 @@ def number_cell(text: str, label: str, line_number: int, column: str) -> float:
     if not math.isfinite(value):
         raise InputError(f"{label} line {line_number}: {column} '{text}' is not a finite number.")
     return value
+
+
+def number_column(frame, column: str, label: str) -> np.ndarray:
+    """A column of a table read by pandas (its header on line 1) as finite numbers.
+
+    Parameters
+    ----------
+    frame : a pandas DataFrame
+    column : the column's name
+    label : the file, as messages name it
+
+    Raises
+    ------
+    InputError : as :func:`number_cell`, for the first cell that is not a finite number
+        ("... is empty." for an empty one)
+    """
+    series = frame[column]
+    if series.dtype.kind in "fi":
+        values = series.to_numpy(dtype=float)
+        if np.all(np.isfinite(values)):
+            return values
+    cells = series.tolist()
+    for line, cell in enumerate(cells, start=2):
+        if cell is None or (isinstance(cell, float) and math.isnan(cell)):
+            raise InputError(f"{label} line {line}: {column} is empty.")
+        number_cell(str(cell).strip(), label, line, column)
+    return np.asarray([float(cell) for cell in cells], dtype=float)

@@ -99,3 +99,17 @@ def test_a_car_logged_above_the_limit_is_replanned_from_the_limit(flat_plan, tmp
     assert result["last"]["speed_kph"] == pytest.approx(limit_kph + 5.0)
     assert rest.speed_mps[0] * 3.6 == pytest.approx(limit_kph, abs=1e-6)
     forward_check(rest, race)
+
+
+def test_a_plan_without_a_race_start_is_compared_but_not_replanned(tmp_path, capsys):
+    """A plan of a race with no ``race.start``: the table is made against its clock since
+    the start, and the re-plan (which needs a clock with a UTC offset) is declined in words
+    in the summary.  Catches: a traceback where the start is missing."""
+    folder = tmp_path / "plan"
+    assert main(["solve", str(FLAT), "--out", str(folder), "--quiet", "--no-plot"]) == 0
+    source = telemetry(folder, tmp_path / "t.csv", late_s=30.0)
+    assert main(["compare", str(folder), str(source), "--out", str(tmp_path / "out"), "--quiet", "--no-plot"]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["last"]["time_behind_s"] == pytest.approx(30.0, abs=1e-3)
+    assert summary["replan"]["status"].startswith("not re-planned: the race has no race.start")
+    assert "Traceback" not in capsys.readouterr().err
