@@ -157,6 +157,10 @@ class ParkedArray:
         """Parked energy [J]: the sun model's integral, of the stored power."""
         return SolarModel.stationary_energy_j(self, distance_m, t0_s, t1_s)
 
+    def stationary_energies_j(self, distance_m, t0_s, t1_s) -> np.ndarray:
+        """:meth:`stationary_energy_j` of many stops at once [J]."""
+        return SolarModel.stationary_energies_j(self, distance_m, t0_s, t1_s)
+
 
 class VehicleModel:
     """The car, its air and its bus, as expressions valid on numpy arrays and CasADi symbols.

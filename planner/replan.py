@@ -112,6 +112,10 @@ class OffsetSolar(_Offset):
         """Energy collected parked from ``t0_s`` to ``t1_s`` [J]."""
         return self.base.stationary_energy_j(float(distance_m) + self.offset_m, t0_s, t1_s)
 
+    def stationary_energies_j(self, distance_m, t0_s, t1_s) -> np.ndarray:
+        """Energies collected parked at many stops at once [J]."""
+        return self.base.stationary_energies_j(np.asarray(distance_m, dtype=float) + self.offset_m, t0_s, t1_s)
+
 
 class OffsetWind(_Offset):
     """A wind model read ``offset_m`` further along the whole route."""

@@ -268,11 +268,42 @@ class SolarModel:
         -------
         energy [J]
         """
-        steps = max(2, math.ceil(abs(t1_s - t0_s) / STATIONARY_ENERGY_STEP_S))
-        times = np.linspace(t0_s, t1_s, steps + 1)
-        places = np.full(times.shape, float(distance_m))
-        power = np.broadcast_to(np.asarray(self.stationary_power_w(places, times)), times.shape)
-        return float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(times)))
+        return float(self.stationary_energies_j([distance_m], [t0_s], [t1_s])[0])
+
+    def stationary_energies_j(self, distance_m, t0_s, t1_s) -> np.ndarray:
+        """:meth:`stationary_energy_j` of many stops at once, with one call of
+        :meth:`stationary_power_w` for them all (a charge table's values).
+
+        A subclass that gives its own :meth:`stationary_energy_j` and not this method
+        gets this method as a loop over its own (:meth:`__init_subclass__`).
+
+        Parameters
+        ----------
+        distance_m, t0_s, t1_s : places [m] and the starts and ends of the stops, since
+            the race start [s]; arrays of one length
+
+        Returns
+        -------
+        energies [J], one a stop
+        """
+        places, starts, ends = (np.asarray(values, dtype=float).ravel() for values in (distance_m, t0_s, t1_s))
+        grids = [np.linspace(a, b, max(2, math.ceil(abs(b - a) / STATIONARY_ENERGY_STEP_S)) + 1) for a, b in zip(starts, ends)]
+        if not grids:
+            return np.zeros(0)
+        times = np.concatenate(grids)
+        sizes = [grid.size for grid in grids]
+        power = np.broadcast_to(np.asarray(self.stationary_power_w(np.repeat(places, sizes), times), dtype=float), times.shape)
+        energies, first = np.empty(len(grids)), 0
+        for k, grid in enumerate(grids):
+            own = power[first : first + grid.size]
+            energies[k] = np.sum(0.5 * (own[1:] + own[:-1]) * np.diff(grid))
+            first += grid.size
+        return energies
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "stationary_energy_j" in vars(cls) and "stationary_energies_j" not in vars(cls):
+            cls.stationary_energies_j = _energies_one_by_one
 
 
     def check_plan_times(self, time_s) -> None:
@@ -282,6 +313,12 @@ class SolarModel:
         ----------
         time_s : the plan's clock, seconds since the start [s]
         """
+
+
+def _energies_one_by_one(model, distance_m, t0_s, t1_s) -> np.ndarray:
+    """:meth:`SolarModel.stationary_energies_j` of a model with its own single-stop integral [J]."""
+    return np.asarray([model.stationary_energy_j(float(d), float(a), float(b)) for d, a, b in zip(
+        np.ravel(distance_m), np.ravel(t0_s), np.ravel(t1_s))], dtype=float)
 
 
 class ConstantSolar(SolarModel):
@@ -304,6 +341,10 @@ class ConstantSolar(SolarModel):
     def stationary_energy_j(self, distance_m: float, t0_s: float, t1_s: float) -> float:
         """``power * (t1_s - t0_s)`` [J] (see :meth:`SolarModel.stationary_energy_j`)."""
         return self.power * (float(t1_s) - float(t0_s))
+
+    def stationary_energies_j(self, distance_m, t0_s, t1_s) -> np.ndarray:
+        """``power * (t1_s - t0_s)`` of each stop [J]."""
+        return self.power * (np.asarray(t1_s, dtype=float).ravel() - np.asarray(t0_s, dtype=float).ravel())
 
 
 def _timestamps(race_start: _dt.datetime, time_s):

@@ -16,6 +16,7 @@ from planner.solar import (
     ClearSkySolar,
     ConstantSolar,
     GridSpline,
+    SolarModel,
     TableSolar,
     make_solar_model,
 )
@@ -379,3 +380,48 @@ def test_table_errors_name_the_file_and_line(tmp_path, text, message):
 def test_missing_table_file_is_an_input_error(tmp_path):
     with pytest.raises(InputError, match=r"nowhere\.csv: file not found\."):
         TableSolar.from_csv(tmp_path / "nowhere.csv", 4.0, 0.24)
+
+
+class _WavySun(SolarModel):
+    """A sun that changes with the clock and the place, pointwise (as every tabled sun is)."""
+
+    time_dependent = True
+
+    def power_w(self, distance_m, time_s):
+        return 500.0 + 300.0 * np.sin(np.asarray(time_s) / 5000.0) + 1e-4 * np.asarray(distance_m)
+
+
+class _ExactSun(_WavySun):
+    """Its own single-stop integral, exact, and no many-stops one (as the tests' daylight sun)."""
+
+    def stationary_energy_j(self, distance_m, t0_s, t1_s):
+        wave = -300.0 * 5000.0 * (np.cos(t1_s / 5000.0) - np.cos(t0_s / 5000.0))
+        return (500.0 + 1e-4 * distance_m) * (t1_s - t0_s) + wave
+
+
+def test_many_parked_charges_at_once_equal_one_at_a_time():
+    """The charge of many stops in one call of the sun (what the stop and night tables are
+    built from) equals the single-stop integral stop by stop, for a sun model, for one with
+    its own integral (whose own must be kept), for the rest of a route read further along,
+    and for the parked array of a car with a charge limit.  Catches: a table of charges
+    built in the wrong place (the offset lost through the wrapper's forwarding), with the
+    trapezoid where a model has its own integral, or without the car's charge limit."""
+    from planner.problem import VehicleModel
+    from planner.replan import OffsetSolar
+    from helpers import make_scenario
+
+    rng = np.random.default_rng(3)
+    places, starts = rng.uniform(0.0, 3e6, 40), rng.uniform(0.0, 4e5, 40)
+    ends = starts + rng.uniform(-600.0, 50_000.0, 40)
+    limited = VehicleModel(make_scenario(battery={"max_charge_power_w": 550.0}), _WavySun()).solar_model
+    assert type(limited).__name__ == "ParkedArray"
+    for model in (_WavySun(), _ExactSun(), OffsetSolar(_WavySun(), 1.2e6), OffsetSolar(_ExactSun(), 7e5), limited):
+        one_by_one = [model.stationary_energy_j(*stop) for stop in zip(places, starts, ends)]
+        assert np.array_equal(model.stationary_energies_j(places, starts, ends), one_by_one), model
+    exact = _ExactSun()
+    assert exact.stationary_energies_j(places[:1], starts[:1], ends[:1])[0] == exact.stationary_energy_j(places[0], starts[0], ends[0])
+    offset = OffsetSolar(_WavySun(), 1.2e6)
+    assert offset.stationary_energies_j(places, starts, ends)[0] == _WavySun().stationary_energy_j(places[0] + 1.2e6, starts[0], ends[0])
+    # the wave reaches 800 W: the 550 W charge limit must take its share off
+    capped, free = limited.stationary_energies_j(places, starts, ends), _WavySun().stationary_energies_j(places, starts, ends)
+    assert np.all(capped <= free + 1e-9) and np.sum(free - capped) > 0.05 * np.sum(free)

@@ -309,6 +309,22 @@ class ParkedCharge:
             return 0.0
         return float(self.solar_model.stationary_energy_j(float(distance_m), float(t0_s), float(t1_s)))
 
+    def energies_j(self, distance_m, t0_s, t1_s) -> np.ndarray:
+        """:meth:`energy_j` of many stops at once (arrays of one length) [J], in one call of
+        the sun where its model can (a table's values: a call per value cost a warm re-plan
+        0.3 s)."""
+        distance, start, end = np.broadcast_arrays(*(np.asarray(x, dtype=float).ravel() for x in (distance_m, t0_s, t1_s)))
+        if not self.enabled:
+            return np.zeros(distance.size)
+        charging = end > start
+        energies = np.zeros(distance.size)
+        many = getattr(self.solar_model, "stationary_energies_j", None)
+        if many is None:
+            energies[charging] = [self.energy_j(*stop) for stop in zip(distance[charging], start[charging], end[charging])]
+        elif np.any(charging):
+            energies[charging] = many(distance[charging], start[charging], end[charging])
+        return energies
+
     @property
     def time_dependent(self) -> bool:
         """True when the parked charge depends on the clock (otherwise one value serves)."""
@@ -317,15 +333,16 @@ class ParkedCharge:
     def _table(self, name, grid, values):
         return ca.interpolant(name, "bspline", [np.asarray(grid, dtype=float)], np.asarray(values, dtype=float))
 
-    def _arrival_table(self, name, first_s, last_s, energy_of):
-        """Charge against the arrival time: a B-spline, or one value for a clock-free sun."""
+    def _arrival_table(self, name, first_s, last_s, energies_of):
+        """Charge against the arrival time: a B-spline, or one value for a clock-free sun.
+        ``energies_of``: the charges [J] of an array of arrival times [s]."""
         if not self.time_dependent:
-            value = energy_of(first_s)
+            value = float(energies_of(np.array([float(first_s)]))[0])
             return lambda arrival_s: value + 0.0 * arrival_s
         first, last = first_s - CHARGE_TABLE_MARGIN_S, last_s + CHARGE_TABLE_MARGIN_S
         count = max(4, int(math.ceil((last - first) / STOP_CHARGE_STEP_S)))
         times = np.linspace(first, last, count + 1)
-        return self._table(name, times, [energy_of(t) for t in times])
+        return self._table(name, times, energies_of(times))
 
     def stop(self, k: int, day: int):
         """Charge [J] of a whole stop ``k`` served on calendar day ``day``, of the arrival time [s]."""
@@ -338,16 +355,21 @@ class ParkedCharge:
                 f"stop_charge_{k}_{day}",
                 self.clock.departure_s(day),
                 last,
-                lambda t: self.energy_j(stop.distance_m, t, t + stop.duration_s),
+                lambda t: self.energies_j(stop.distance_m, t, t + stop.duration_s),
             )
         return self._cache[key]
 
     def split_energy_j(self, k: int, day: int, arrival_s: float) -> float:
         """Charge [J] at stop ``k`` reached on day ``day`` in its last minutes: from the
         arrival to the end of the remaining minutes served the next morning."""
+        return float(self.split_energies_j(k, day, np.array([float(arrival_s)]))[0])
+
+    def split_energies_j(self, k: int, day: int, arrival_s) -> np.ndarray:
+        """:meth:`split_energy_j` of an array of arrival times [s] -> [J]."""
         stop = self.stops[k]
-        departure = self.clock.open_s(day + 1) + arrival_s + stop.duration_s - self.clock.close_s(day)
-        return self.energy_j(stop.distance_m, arrival_s, departure)
+        arrival = np.asarray(arrival_s, dtype=float)
+        departure = self.clock.open_s(day + 1) + arrival + stop.duration_s - self.clock.close_s(day)
+        return self.energies_j(stop.distance_m, arrival, departure)
 
     def split(self, k: int, day: int):
         """Charge [J] of stop ``k`` ending day ``day`` (see :meth:`split_energy_j`), of the arrival time [s]."""
@@ -355,7 +377,7 @@ class ParkedCharge:
         if key not in self._cache:
             close = self.clock.close_s(day)
             self._cache[key] = self._arrival_table(
-                f"split_charge_{k}_{day}", close - self.stops[k].duration_s, close, lambda t: self.split_energy_j(k, day, t)
+                f"split_charge_{k}_{day}", close - self.stops[k].duration_s, close, lambda t: self.split_energies_j(k, day, t)
             )
         return self._cache[key]
 
@@ -388,7 +410,7 @@ class ParkedCharge:
         count = max(4, int(math.ceil((high - low) / NIGHT_CHARGE_STEP_M)))
         spacing = (high - low) / count
         grid = np.linspace(low - 2.0 * spacing, high + 2.0 * spacing, count + 5)
-        values = [self.night_energy_j(day, min(max(s, 0.0), self.length_m)) for s in grid]
+        values = self.energies_j(np.clip(grid, 0.0, self.length_m), self.clock.close_s(day), self.clock.open_s(day + 1))
         self._cache[key] = self._table(f"night_charge_{day}", grid, values)
         self._cache[("night_range", day)] = (low, high)
         return self._cache[key]
