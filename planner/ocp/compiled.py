@@ -239,6 +239,11 @@ def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
     return made
 
 
+def is_compiled(function: ca.Function) -> bool:
+    """True when ``function`` is one that :func:`compiled` compiled."""
+    return any(made is function for made in _State.made.values())
+
+
 def marker() -> tuple[int, int]:
     """The counts of compiled and interpreted functions so far, for :func:`evaluation`."""
     return _State.counts["compiled"], _State.counts["interpreted"]

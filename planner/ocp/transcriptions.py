@@ -38,7 +38,7 @@ import numpy as np
 
 from ..guess import interval_controls, node_controls
 from ..problem import MODEL_NUMBERS, VehicleModel
-from .compiled import compiled
+from .compiled import compiled, is_compiled
 from .program import Program, Scales
 
 #: The friction brakes' work is priced as if it were that force times the drive force [N]:
@@ -48,8 +48,8 @@ FRICTION_PRICE_N = 1.0
 #: Intervals whose first guess comes within this share of the battery's span of full may
 #: spill solar energy (trapezoidal) [-].
 SPILL_ZONE = 0.25
-#: How the interval functions are mapped over the mesh: CasADi "serial" or "thread".
-#: Two threads cut the WSC survey's Hessian evaluations from 2.76 s to 2.31 s.
+#: How interpreted interval functions are mapped over the mesh: CasADi "serial" or "thread"
+#: (two threads cut the WSC survey's interpreted Hessian from 2.76 s to 2.31 s; compiled ones run serially).
 MAP_PARALLELIZATION = "thread"
 MAP_THREADS = max(1, min(2, os.cpu_count() or 1))
 #: The scales the interval functions read from their ``numbers`` input after
@@ -297,7 +297,7 @@ class Trapezoidal(Transcription):
         states_b = ca.vertcat(_row(v[1:]), _row(energy[1:]), _row(clock[1:]))
         controls = ca.vertcat(_row(drive), _row(regen), _row(brake))
         interval = compiled(trapezoidal_interval(model, route.with_heading), uses=n - 1)
-        outputs = interval.map(n - 1, MAP_PARALLELIZATION, MAP_THREADS)(
+        outputs = _mapped(interval, n - 1)(
             states_a, states_b, controls, route_a, route_b, environment[:, :-1], environment[:, 1:], route.interval_grade, numbers.interval
         )
         defects, power = outputs[0], outputs[1]
@@ -394,7 +394,7 @@ class HermiteSimpson(Transcription):
         count = arguments[0].shape[1]
         if count > 0:
             regular = compiled(hermite_simpson_interval(model, route.with_heading, at_rest=False), uses=count)
-            pieces.append(with_numbers(regular.map(count, MAP_PARALLELIZATION, MAP_THREADS), arguments))
+            pieces.append(with_numbers(_mapped(regular, count), arguments))
         if tail is not None:
             pieces.append(tail)
         outputs = len(pieces[0])
@@ -410,6 +410,16 @@ class HermiteSimpson(Transcription):
 
 
 TRANSCRIPTIONS = {"trapezoidal": Trapezoidal, "hermite-simpson": HermiteSimpson}
+
+
+def _mapped(interval: ca.Function, count: int) -> ca.Function:
+    """The interval function over ``count`` intervals: on two threads where the interpreter
+    evaluates it, one after the other where it is compiled (measured on the WSC: compiled,
+    the threads cost more in building and calling than they save; interpreted, they halve
+    the Hessian's time)."""
+    if is_compiled(interval):
+        return interval.map(count)
+    return interval.map(count, MAP_PARALLELIZATION, MAP_THREADS)
 
 
 def transcription_named(name: str) -> Transcription:
