@@ -176,3 +176,29 @@ def test_a_movable_phase_climbs_the_route_the_check_drives():
     # moved by a few metres (a day's end the solve shifts), the grades follow the spline's change
     moved = np.asarray(splines.interval_grade_rad(ca.DM(nodes + 3.0).T, nodes), dtype=float).ravel()
     assert np.max(np.abs(moved - own)) < 0.1 * np.max(np.abs(spline_only - own))
+
+
+def test_a_squeezed_interval_of_a_movable_phase_has_a_finite_grade():
+    """A movable phase's interval grades take the route's own elevation at the guessed
+    nodes, moved by the spline's change.  At IPOPT's trial points an interval can be far
+    shorter than that correction (seen: robustness case 231, whose first ordering ended at
+    iteration 0 on "invalid number", arcsin of a rise per distance above 1).  At the guess
+    the grade is the route's own; squeezed to 0.3 m, it stays a number, at most
+    ``MAX_CLIMB`` in sine.  Catches: a NaN in the NLP where a movable end moves."""
+    import casadi as ca
+
+    from planner import physics
+    from planner.ocp.phases import MAX_CLIMB, RouteSplines
+
+    route = Route.from_arrays([0.0, 300.0, 600.0, 900.0, 1200.0], [0.0, 30.0, 0.0, 30.0, 0.0], name="zigzag")
+    splines = RouteSplines(route, with_heading=False)
+    guess = np.array([150.0, 300.0, 450.0])
+    nodes = ca.MX.sym("s", 1, 3)
+    grades = ca.Function("grades", [nodes], [splines.interval_grade_rad(nodes, guess)])
+    at_guess = np.asarray(grades(guess.reshape(1, 3))).ravel()
+    own = np.diff(route.elevation_at(guess)) / np.diff(guess)
+    assert np.allclose(np.sin(at_guess), own, atol=1e-9)
+    squeezed = np.asarray(grades(np.array([[150.0, 300.0, 300.3]]))).ravel()
+    assert np.all(np.isfinite(squeezed)) and np.max(np.abs(np.sin(squeezed))) <= MAX_CLIMB + 1e-12
+    assert abs(np.sin(squeezed[1])) == pytest.approx(MAX_CLIMB), "the squeeze must reach the clamp, or the test tests nothing"
+    assert physics.climb_angle(0.5) == pytest.approx(np.arcsin(0.5))

@@ -51,6 +51,9 @@ CHARGE_TABLE_MARGIN_S = 3600.0
 #: Shortest driving phase next to a movable day end [m]; a day end pressed to it changes
 #: the ordering of events.
 MIN_PHASE_M = 500.0
+#: Largest rise per distance a movable phase's interval may take at a trial point [-]
+#: (no road comes near it; beyond 1 the road angle has no sine).
+MAX_CLIMB = 0.9
 #: The key of a distance race's end among the movable ends (the days' ends are keyed by day).
 DEADLINE = "deadline"
 #: Over the last END_ZONE_M of a phase that ends at rest at an event the step is at most
@@ -262,7 +265,9 @@ class RouteSplines:
             spline = np.asarray(self._elevation(ca.DM(guess).T), dtype=float).ravel()
             elevation = elevation + ca.DM(np.asarray(self.route.elevation_at(guess), dtype=float) - spline).T
         rise, run = elevation[:, 1:] - elevation[:, :-1], distance[:, 1:] - distance[:, :-1]
-        return physics.climb_angle(rise / run)
+        # IPOPT's trial points may squeeze an interval under its rise (the guess's elevation
+        # correction stays with the node): arcsin of more than 1 is NaN, which ends the solve
+        return physics.climb_angle(ca.fmin(ca.fmax(rise / run, -MAX_CLIMB), MAX_CLIMB))
 
     def heading_deg(self, distance):
         """Heading [deg] at symbolic node distances [m] (a row)."""
