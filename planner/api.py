@@ -214,9 +214,9 @@ def _solve_route(scenario: Scenario, route, options: SolveOptions, solar_model=N
             break
     for weather in (ctx.model.solar_model, ctx.model.wind_model):
         getattr(weather, "check_plan_times", lambda time_s: None)(plan.time_s)
-    plan.models = (route, ctx.model.solar_model, ctx.model.wind_model)
-    if start is not None:  # the rest's models are the whole route's, read further along it
-        plan.models = (start.full_route, *(whole_route_model(model) for model in plan.models[1:]))
+    solar, wind = ctx.model.given_models
+    # a rest's models are the whole route's, read further along it
+    plan.models = (route, solar, wind) if start is None else (start.full_route, whole_route_model(solar), whole_route_model(wind))
     return plan
 
 

@@ -194,6 +194,8 @@ class VehicleModel:
         }
         self.solar_model = solar_model
         self.wind_model = wind_model
+        #: the sun and wind as given, before the parked array's wrapper below
+        self.given_models = (solar_model, wind_model)
         self.yaw_factor = (
             physics.YawDragFactor(car.yaw_table_deg, car.yaw_table_factor)
             if car.yaw_table_deg

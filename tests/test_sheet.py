@@ -215,17 +215,23 @@ def test_a_hilly_sheet_is_lowered_just_enough_to_keep_the_battery(tmp_path):
     assert f"speeds {check['lowered_kph']} km/h below the plan's" in rows[-1]["note"]
 
 
-def test_a_replans_sheet_is_driven_in_the_sun_where_the_car_is(tmp_path):
+@pytest.mark.parametrize("charge_limit", [False, True])
+def test_a_replans_sheet_is_driven_in_the_sun_where_the_car_is(tmp_path, charge_limit):
     """A re-plan's sheet is driven on the whole route in the sun the re-plan was solved in
     (not tabulated again): its check must equal the same sheet driven in the scenario's sun
     built anew.  The sun here grows along the road (a forecast table by distance, 300 W at
-    the start to 1,300 W at the finish), so a sun read at the wrong place shows.  Catches:
-    the sheet driven in the rest's sun with the car's distance added twice (the rest's
-    models read the whole route further along), or in the wrong race's sun."""
+    the start to 1,300 W at the finish), so a sun read at the wrong place shows; with a
+    charge limit the car's model wraps the sun for its parked charge.  Catches: the sheet
+    driven in the rest's sun with the car's distance added twice (the rest's models read
+    the whole route further along, also from inside the car's wrapper), or in the wrong
+    race's sun."""
     table = tmp_path / "sun.csv"
     table.write_text("distance_km,time_h,power_w\n" + "".join(
         f"{km},{hour},{300.0 + 1000.0 * km / 60.0}\n" for km in (0, 30, 60) for hour in (0, 48)))
-    race = Race.from_toml(ROOT / "routes" / "hilly_road.toml", {"race.start": START, "solar.model": "table", "solar.file": str(table)})
+    changes = {"race.start": START, "solar.model": "table", "solar.file": str(table)}
+    if charge_limit:
+        changes["battery.max_charge_power_w"] = 5000.0
+    race = Race.from_toml(ROOT / "routes" / "hilly_road.toml", changes)
     plan = race.solve()
     k = int(np.argmin(np.abs(plan.distance_m - 30_000.0)))
     clock = race.scenario.race.start + dt.timedelta(seconds=float(plan.time_s[k]))
