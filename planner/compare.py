@@ -27,12 +27,11 @@ import numpy as np
 from .api import load_route_for, replan
 from .errors import InputError, PlannerError
 from .plan import jsonable
-from .text import event_clock_iso
-
 from .problem import node_speed_limits
 from .replan import CarState, read_previous_plan
 from .scenario import load_scenario
 from .tables import number_column
+from .text import event_clock_iso
 
 if TYPE_CHECKING:
     import pandas as pd

@@ -166,8 +166,7 @@ def node_controls(model: VehicleModel, stretch: Stretch, speed: np.ndarray, time
     net = np.r_[interval[0], 0.5 * (interval[1:] + interval[:-1]), interval[-1]]
     drive = np.minimum(np.maximum(net, 0.0), model.full_drive_force(speed, creep_mps=1e-3))
     braking = np.maximum(-net, 0.0)
-    regen_limit = car.max_regen_force_n if car.regen_efficiency > 0 else 0.0
-    regen = np.minimum(braking, regen_limit)
+    regen = np.minimum(braking, model.regen_force_limit)
     brake = np.minimum(braking - regen, car.max_brake_force_n)
     return {"drive": drive, "regen": regen, "brake": brake}
 
@@ -183,6 +182,6 @@ def interval_controls(model: VehicleModel, stretch: Stretch, speed: np.ndarray, 
     net = model.effective_mass * np.diff(speed**2) / (2.0 * np.diff(s)) + 0.5 * (resisting[1:] + resisting[:-1])
     drive = np.minimum(np.maximum(net, 0.0), model.full_drive_force(np.maximum(speed[1:], speed[:-1]), creep_mps=1e-3))
     braking = np.maximum(-net, 0.0)
-    regen = np.minimum(braking, car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
+    regen = np.minimum(braking, model.regen_force_limit)
     brake = np.minimum(braking - regen, car.max_brake_force_n)
     return {"drive": drive, "regen": regen, "brake": brake}

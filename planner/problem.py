@@ -276,11 +276,15 @@ class VehicleModel:
         return np.minimum(car.max_drive_force_n, car.max_drive_power_w / np.maximum(speed_mps, creep_mps))
 
     @property
-    def full_braking_force(self) -> float:
-        """The largest force that slows the car [N]: the brakes and, where it recovers
-        anything, the regeneration."""
+    def regen_force_limit(self) -> float:
+        """The largest regeneration force [N]: none where it recovers nothing."""
         car = self.car
-        return car.max_brake_force_n + (car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
+        return car.max_regen_force_n if car.regen_efficiency > 0 else 0.0
+
+    @property
+    def full_braking_force(self) -> float:
+        """The largest force that slows the car [N]: the brakes and the regeneration."""
+        return self.car.max_brake_force_n + self.regen_force_limit
 
     # ---- which losses the car has ---------------------------------------------------
     @property

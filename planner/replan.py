@@ -33,13 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .environment import models_for
 from .errors import InputError
-from .ocp.phases import MIN_PHASE_M, Event, Phase, position
+from .ocp.phases import MIN_PHASE_M, Event, Phase, RaceClock, position
+from .problem import VehicleModel, node_speed_limits
 from .route import Route
 from .tables import number_column
-from .environment import models_for
-from .ocp.phases import RaceClock
-from .problem import VehicleModel, node_speed_limits
 
 #: A car within this of a control stop's distance is at that stop [m].
 AT_STOP_M = 50.0

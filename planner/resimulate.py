@@ -129,7 +129,7 @@ def resimulate(
     grade = grade_rad_at(s)
     heading = None if heading_deg_at is None else heading_deg_at(s)
     resisting = model.resisting_force(v, grade, s, t, heading)
-    regen_limit = car.max_regen_force_n if car.regen_efficiency > 0 else 0.0
+    regen_limit = model.regen_force_limit
     if regen_share is None:
         share_left = share_right = None
     elif np.size(regen_share) == nodes.size - 1:

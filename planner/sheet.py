@@ -246,9 +246,9 @@ def lowered_to_the_battery(plan, segments, ctx, check):
     drives = [check]
 
     def drive(by):
-        result = drive_sheet(plan, lowered(by), ctx)
-        drives.append(result)
-        return by, lowered(by), result
+        laid = lowered(by)
+        drives.append(drive_sheet(plan, laid, ctx))
+        return by, laid, drives[-1]
 
     low, best = 0, drive(1)
     while not keeps(best[2]) and best[0] < SHEET_MAX_LOWERING_KPH:

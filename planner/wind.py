@@ -21,8 +21,7 @@ import numpy as np
 
 from . import mathops as m
 from .errors import InputError
-from .solar import GridSpline, read_grid_table
-from .solar import GridTable
+from .solar import GridSpline, GridTable, read_grid_table
 from .weather import read_weather
 
 __all__ = ["WindModel", "ConstantWind", "TableWind", "wind_velocity", "weather_wind", "make_wind_model"]

@@ -264,7 +264,7 @@ def dp_guess(model: VehicleModel, stretch, boundary, energy_budget_j: float):
         regen_efficiency=car.regen_efficiency,
         max_drive_power_w=car.max_drive_power_w,
         max_drive_force_n=car.max_drive_force_n,
-        max_regen_force_n=car.max_regen_force_n if car.regen_efficiency > 0 else 0.0,
+        max_regen_force_n=model.regen_force_limit,
         max_brake_force_n=car.max_brake_force_n,
         aux_power_w=car.aux_power_w,
         solar_power_w=float(model.solar_model.power_w(0.0, 0.0)),
@@ -315,14 +315,13 @@ class _CruiseTrack:
         heading = route.heading_at(middle) if route.has_coordinates else None
         clock = np.cumsum(ds / speed) - 0.5 * ds / speed
         force = model.resisting_force(speed, grade, middle, clock, heading)
-        car = model.car
         drive = np.maximum(force, 0.0)
-        regen = np.minimum(np.maximum(-force, 0.0), car.max_regen_force_n if car.regen_efficiency > 0 else 0.0)
+        regen = np.minimum(np.maximum(-force, 0.0), model.regen_force_limit)
         self.grid = grid
         self.speed = speed
         self.time = np.r_[0.0, np.cumsum(ds / speed)]
         self.traction = np.r_[0.0, np.cumsum(np.asarray(model.traction_energy_rate(drive, regen, speed)) * ds)]
-        self.launch_j = np.asarray(0.5 * model.effective_mass * speed**2 / car.drive_efficiency)
+        self.launch_j = np.asarray(0.5 * model.effective_mass * speed**2 / model.car.drive_efficiency)
 
     def time_at(self, s):
         """Cruise time from the start to distance ``s`` [s], without stops."""

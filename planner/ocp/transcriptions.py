@@ -225,8 +225,8 @@ class Transcription:
         return v, energy, clock
 
     @staticmethod
-    def _force_bounds(car):
-        return car.max_drive_force_n, car.max_regen_force_n if car.regen_efficiency > 0 else 0.0, car.max_brake_force_n
+    def _force_bounds(model):
+        return model.car.max_drive_force_n, model.regen_force_limit, model.car.max_brake_force_n
 
 
 #: Smoothing of the positive parts in the launch's ceiling row [W].
@@ -277,7 +277,7 @@ class Trapezoidal(Transcription):
         v, energy, clock = self._states(program, scales, index, bounds, guess, n, numbers)
         drive, regen, brake = (
             program.variable(f"{name}_{index}", n - 1, scales.force_n, 0.0, bound, guess[name])
-            for name, bound in zip(("drive", "regen", "brake"), self._force_bounds(car))
+            for name, bound in zip(("drive", "regen", "brake"), self._force_bounds(model))
         )
         nodes = route.nodes
         # The sun and the wind at the nodes, one vectorised call each (their splines are
@@ -356,7 +356,7 @@ class HermiteSimpson(Transcription):
         car = model.car
         n = bounds.speed_low.size
         v, energy, clock = self._states(program, scales, index, bounds, guess, n, numbers)
-        force_bounds = self._force_bounds(car)
+        force_bounds = self._force_bounds(model)
         drive, regen, brake = (
             program.variable(f"{name}_{index}", n, scales.force_n, 0.0, bound, guess[name])
             for name, bound in zip(("drive", "regen", "brake"), force_bounds)
