@@ -32,7 +32,7 @@ from .ocp.phases import RaceClock
 from .limits import top_speed_bound_mps
 from .plan import Plan
 from .replan import (
-    CarState, MidRaceStart, PreviousLayout, PreviousValues, check_state, departure, layout_use, read_previous_plan,
+    CarState, MidRaceStart, PreviousLayout, PreviousValues, check_state, departure, keeps_to_plan, layout_use, read_previous_plan,
     rest_of_route, rest_of_scenario, shift_plan, warm_speed_function, whole_route_model,
 )
 from .route import Route, load_builtin_route, load_route
@@ -295,7 +295,7 @@ class Race:
         if isinstance(clock, str):
             clock = _dt.datetime.fromisoformat(clock)
         if isinstance(previous, Plan):
-            previous = (previous.profile_columns(), previous.summary())
+            previous = (previous.profile_columns(), previous.summary(), previous.multipliers)
         state = CarState(
             distance_m=at_km * 1000.0,
             soc=soc,
@@ -329,7 +329,8 @@ def replan(scenario, state: CarState, route: Route | None = None, options=None, 
     route : the whole route (loaded from the scenario when None)
     options : :class:`planner.ocp.drive.SolveOptions`
     previous : a previous plan's folder, or ``(profile columns, summary)`` as
-        :func:`planner.replan.read_previous_plan` gives them, or None.  Its ``profile.csv`` speeds are the
+        :func:`planner.replan.read_previous_plan` gives them (and, third, the plan's
+        multipliers: IPOPT then starts at its duals too), or None.  Its ``profile.csv`` speeds are the
         first start; with its ``summary.json`` (the stops and nights) the rest is laid on
         its nodes from the car's place on, in its order of events, and IPOPT starts at its
         own values (:class:`planner.replan.PreviousLayout`, :class:`planner.replan.PreviousValues`); should that solve
@@ -351,9 +352,10 @@ def replan(scenario, state: CarState, route: Route | None = None, options=None, 
     options = options or SolveOptions()
     route = route if route is not None else load_route_for(scenario)
     since = check_state(scenario, route, state)
-    profile = summary = None
+    profile = summary = duals = None
     if previous is not None:
-        profile, summary = read_previous_plan(previous) if isinstance(previous, (str, Path)) else previous
+        profile, summary, *duals = read_previous_plan(previous) if isinstance(previous, (str, Path)) else previous
+        duals = duals[0] if duals else None
     dep = departure(scenario, route, state, since, summary)
     rest = rest_of_route(route, state.distance_m)
     rest_scenario = rest_of_scenario(scenario, state, dep)
@@ -364,6 +366,8 @@ def replan(scenario, state: CarState, route: Route | None = None, options=None, 
         if layout is not None:
             midpoints = bool(summary.get("interleaved_midpoints"))
             layout.values = PreviousValues(profile, state.distance_m, scenario.battery.capacity_j, midpoints)
+            if duals is not None and keeps_to_plan(profile, state.distance_m, dep.time_s, dep.energy_j, scenario.battery.capacity_j):
+                layout.multipliers = duals.shifted(-state.distance_m)
     start = MidRaceStart(route, state.distance_m, dep.time_s, warm, layout)
     fallback = None
     try:
@@ -393,6 +397,7 @@ def replan(scenario, state: CarState, route: Route | None = None, options=None, 
                 "departure_clock": (scenario.race.start + _dt.timedelta(seconds=dep.time_s)).isoformat(timespec="seconds"),
                 "departure_soc": dep.energy_j / scenario.battery.capacity_j,
                 "warm_start": previous is not None,
+                "warm_multipliers": layout is not None and layout.multipliers is not None and plan.summary_extra.get("mesh_from_previous_plan", False),
                 "previous_layout": layout_use(layout, plan, fallback),
             },
             "arrival_time_s": arrival,

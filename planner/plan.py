@@ -114,6 +114,8 @@ class Plan:
     scenario, route : the scenario and (whole) route planned, for the driver's sheet, or None
     models : (route, solar model, wind model) the plan was solved with, so that the driver's
         sheet drives in the same sun and wind without tabulating them again, or None
+    multipliers : IPOPT's multipliers of the solve (:class:`planner.ocp.multipliers.RaceMultipliers`),
+        in memory only, for a warm re-plan from this plan, or None
     status : "optimal" or why there is no plan
     summary_extra : further summary entries (solver, re-simulation, days, stops)
     """
@@ -146,6 +148,7 @@ class Plan:
     scenario: object = field(default=None, repr=False)
     route: object = field(default=None, repr=False)
     models: object = field(default=None, repr=False)
+    multipliers: object = field(default=None, repr=False)
     summary_extra: dict = field(default_factory=dict)
 
     # ---- derived ---------------------------------------------------------------

@@ -56,6 +56,12 @@ _WHOLE_ROUTE_MODELS: list = []
 #: A previous plan's node closer than this to a phase's end is dropped from its mesh (the
 #: car's place, made a node, may fall just beside one) [m].
 NODE_MERGE_M = 1.0
+#: A car departing within this of a previous plan's clock [s] and battery (a share of the
+#: capacity [-]) keeps to that plan: its multipliers then start IPOPT as well (off the
+#: plan the active limits move, and the old prices mislead the barrier: the WSC from
+#: half-way 2 points low and 10 minutes late took 65 iterations with them, 37 without).
+ON_PLAN_CLOCK_S = 60.0
+ON_PLAN_ENERGY_SHARE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -137,12 +143,15 @@ class PreviousLayout:
         ``"night_at_stop"`` (its arrival)
     arrival_s : the plan's arrival at the finish, since the race start [s]
     values : the plan's own values along the rest (:class:`PreviousValues`), or None
+    multipliers : the plan's multipliers on the rest's distances
+        (:class:`planner.ocp.multipliers.RaceMultipliers`; a plan in memory), or None
     """
 
     nodes_m: np.ndarray
     events: list
     arrival_s: float
     values: object = None
+    multipliers: object = None
 
     @classmethod
     def of(cls, profile: dict, summary: dict | None, offset_m: float, departure_s: float, route_length_m: float):
@@ -416,6 +425,24 @@ def read_previous_plan(folder) -> tuple[dict[str, np.ndarray], dict | None]:
     return columns, summary
 
 
+def keeps_to_plan(profile: dict, distance_m: float, time_s: float, energy_j: float, capacity_j: float) -> bool:
+    """True when a car at ``distance_m`` [m] departing at ``time_s`` [s] with ``energy_j``
+    [J] is where a previous plan (its ``profile.csv`` columns) has it, within
+    ``ON_PLAN_CLOCK_S`` and ``ON_PLAN_ENERGY_SHARE`` of ``capacity_j`` [J] (at an event,
+    anywhere between its arrival and departure)."""
+    distance = np.asarray(profile["distance_m"], dtype=float)
+    energy = profile["battery_energy_wh"] * 3600.0 if "battery_energy_wh" in profile else profile["soc"] * capacity_j
+    first = int(np.clip(np.searchsorted(distance, distance_m, side="left"), 1, distance.size - 1))
+    last = int(np.clip(np.searchsorted(distance, distance_m, side="right"), 1, distance.size - 1))
+    near = lambda column, k: float(np.interp(distance_m, distance[k - 1 : k + 1], np.asarray(column, dtype=float)[k - 1 : k + 1]))
+    clocks = sorted(near(profile["time_s"], k) for k in (first, last))
+    energies = sorted(near(energy, k) for k in (first, last))
+    return (
+        clocks[0] - ON_PLAN_CLOCK_S <= time_s <= clocks[1] + ON_PLAN_CLOCK_S
+        and energies[0] - ON_PLAN_ENERGY_SHARE * capacity_j <= energy_j <= energies[1] + ON_PLAN_ENERGY_SHARE * capacity_j
+    )
+
+
 def warm_speed_function(profile: dict[str, np.ndarray], offset_m: float):
     """A previous plan's speed along the rest of the route, [m] -> [m s^-1]: interpolated
     in distance, lifted to ``WARM_FLOOR_SHARE`` of its median where the plan was at rest."""
@@ -543,6 +570,8 @@ def rest_of_scenario(scenario, state: CarState, dep: Departure):
 def shift_plan(plan, offset_m: float) -> None:
     """Put a plan of the rest of a route back onto the whole route (distances +``offset_m``)."""
     plan.distance_m = np.asarray(plan.distance_m, dtype=float) + offset_m
+    if plan.multipliers is not None:
+        plan.multipliers = plan.multipliers.shifted(offset_m)
     for entry in plan.summary_extra.get("days", []):
         entry["start_distance_m"] += offset_m
         entry["end_distance_m"] += offset_m

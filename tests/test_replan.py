@@ -265,6 +265,53 @@ def test_warm_replan_in_days_keeps_the_optimal_arrival(two_days):
     forward_check(rest, race)
 
 
+def test_warm_replan_on_the_plan_starts_at_its_multipliers(two_days):
+    """From the plan's own state the rest's optimum is the plan's, and so are its
+    multipliers, the price of each row in seconds of arrival per unit: the rest's own,
+    from an NLP scaled otherwise (its objective is the rest's driving time over its own
+    scale), match the plan's read at the same places within 1e-3 of their size (the
+    motion rows, the stops' clocks, the speed and clock bounds inside each phase), and the
+    re-plan says it started from them (and needs at most half the IPOPT iterations of a
+    start from the plan's values alone: 1 against 23 when measured).  A car off the plan (5 points short) starts from
+    the values alone.  Catches multipliers carried in the raw units of the NLP that made
+    them (a factor of the two objective scales, 1.2 here), a sign turned, rows read from
+    the wrong phase or interval, multipliers laid into the new NLP in the wrong units or
+    places (the iterations), or prices of a state the car is not in handed to IPOPT.
+    (The battery rows and force bounds are left out: the rest prices spilled sun and
+    overlapping forces per its own length and driving time, 1.5 to 2 % apart, and guesses
+    its spill zone anew.)"""
+    race, plan = two_days
+    k = plan.distance_m.size // 6
+    at = dict(at_km=plan.distance_m[k] / 1000.0, clock=clock_at(race, plan.time_s[k]), speed_kph=plan.speed_mps[k] * 3.6, previous=plan)
+    rest = race.replan(soc=plan.soc[k], **at)
+    assert rest.summary()["replan"]["warm_multipliers"] is True
+    assert_same_arrival(plan, rest, float(plan.time_s[k]))
+    forward_check(rest, race)
+    compared = 0
+    for nodes, groups in rest.multipliers.phases:
+        places = nodes + rest.multipliers.offset_m
+        for kind in ("motion", "link_time", "speed", "time"):
+            if kind not in groups:
+                continue
+            size = groups[kind][1].size
+            own, read = (m.read(kind, places, size) for m in (rest.multipliers, plan.multipliers))
+            assert read is not None, kind
+            if kind in ("speed", "time"):
+                # a phase's end nodes are fixed or linked: point prices, not the bounds' densities
+                own, read = own[1:-1], read[1:-1]
+            # (plus 1e-5: inactive bounds keep the barrier's remainder, 1e-7 here, which no solve fixes)
+            assert np.max(np.abs(own - read)) <= 1e-3 * float(np.max(np.abs(own))) + 1e-5, kind
+            compared += 1
+    assert compared >= 8
+    # and IPOPT starts at them: from the values alone it needs several times the iterations
+    alone = race.replan(soc=plan.soc[k], **dict(at, previous=(plan.profile_columns(), plan.summary())))
+    assert alone.summary()["replan"]["warm_multipliers"] is False
+    assert 2 * rest.summary()["iterations"] <= alone.summary()["iterations"]
+    off = race.replan(soc=plan.soc[k] - 0.05, **at)
+    assert off.summary()["replan"]["warm_multipliers"] is False
+    forward_check(off, race)
+
+
 @pytest.mark.slow
 def test_perturbed_warm_replan_arrives_as_the_cold_one(two_days, tmp_path):
     """From the first day's driving with the battery 5 points lower and the clock two

@@ -46,6 +46,7 @@ from .guesses import (
     simulate_cruise,
     typical_speed,
 )
+from .multipliers import RaceMultipliers
 from .nlp import build_race_nlp, pack_guess, solved_phases
 from .phases import DEADLINE, MIN_PHASE_M, Event, RaceContext, describe_ordering, phase_boundary, phases_of, position
 from .parameters import RaceParameters, scenario_value
@@ -157,6 +158,7 @@ class Solution:
     raw: dict | None = field(default=None, repr=False)
     limits: tuple | None = None
     reserve_j: float = 0.0
+    multipliers: RaceMultipliers | None = field(default=None, repr=False)
 
     @property
     def distance_m(self) -> float:
@@ -210,6 +212,13 @@ WARM_START_IPOPT = {
     "ipopt.warm_start_mult_bound_push": 1e-9,
     "ipopt.mu_init": 1e-6,
 }
+#: The same from a previous plan's values and multipliers where the car keeps to that
+#: plan: its optimum is the plan's, so the point is pushed off its bounds by almost nothing
+#: (the rest of the WSC from half-way: 4 iterations, against 12 at a push of 1e-6).
+DUAL_WARM_START_IPOPT = dict(
+    WARM_START_IPOPT,
+    **{name: 1e-8 for name in ("ipopt.warm_start_bound_push", "ipopt.warm_start_bound_frac", "ipopt.warm_start_slack_bound_push", "ipopt.warm_start_slack_bound_frac")},
+)
 
 
 class SolverCache:
@@ -334,7 +343,7 @@ def first_guess(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
     if laid is not None:
         # a re-plan: the previous plan's ordering and mesh, from its own values
         ordering, nights, phases = laid
-        start = Start("previous plan", ctx.warm_speed, shaped=False, values_at=ctx.warm_layout.values)
+        start = Start("previous plan", ctx.warm_speed, shaped=False, values_at=ctx.warm_layout.values, duals=ctx.warm_layout.multipliers)
         guesses = guess_phases(ctx, phases, dict(nights), start, transcription)
         driving = sum(float(g.values["time"][-1] - g.values["time"][0]) for g in guesses)
         scales = _scales(ctx, np.concatenate([g.nodes_m for g in guesses]), driving)
@@ -389,7 +398,9 @@ def solve_mesh(ctx, ordering, phases, nights, starts, transcription, scales, run
     for start in starts:
         clock = _time.perf_counter()
         # a previous plan's own values (a re-plan): IPOPT starts at them, barrier small
-        options = dict(laid_options, **WARM_START_IPOPT) if start.values_at is not None else laid_options
+        options = laid_options
+        if start.values_at is not None:
+            options = dict(laid_options, **(WARM_START_IPOPT if start.duals is None else DUAL_WARM_START_IPOPT))
         guessed_nights = dict(nights)
         guesses = guess_phases(ctx, phases, guessed_nights, start, transcription)
         builder = mesh = optimum = None
@@ -418,6 +429,9 @@ def solve_mesh(ctx, ordering, phases, nights, starts, transcription, scales, run
         if optimum is not None:
             # the last optimum on this mesh (a neighbouring case or bound): primal and dual
             arguments.update(x0=optimum["x"], lam_x0=optimum["lam_x"], lam_g0=optimum["lam_g"])
+        elif start.duals is not None:
+            lam_x, lam_g = start.duals.warm(problem.program, [g.nodes_m for g in guesses], problem.objective_scale)
+            arguments.update(lam_x0=lam_x, lam_g0=lam_g)
         result, stats = run_solver(solver, arguments)
         status = stats.get("return_status", "unknown")
         count = int(stats.get("iter_count", 0))
@@ -436,6 +450,7 @@ def solve_mesh(ctx, ordering, phases, nights, starts, transcription, scales, run
             return Solution(
                 tuple(ordering), phases, solved_nights, nodes, values, arrival, count, describe_status(status), seconds,
                 start.name, problem.parameters.keys, gradient, raw, limits, reserve_j,
+                RaceMultipliers.of(problem.program, raw, nodes, problem.objective_scale),
             )
     return None
 
@@ -768,6 +783,7 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
     if cache is not None:
         cache.accept(structure, solution)
     plan = assemble(ctx, solution.phases, plans)
+    plan.multipliers = solution.multipliers
     values_of_keys = [scenario_value(ctx.scenario, key) for key in solution.parameter_keys]
     rates, rate_notes = exchange_rates(ctx, solution.parameter_keys, values_of_keys, solution.gradient, solution.values)
     plan.summary_extra["exchange_rates"] = rates

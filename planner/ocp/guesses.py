@@ -46,6 +46,8 @@ class Start:
     values_at : ``values_at(nodes [m], start time [s], start energy [J])`` gives a phase's
         speed, time and energy at the nodes [m s^-1], [s], [J] and ``controls`` by the
         transcription's names [N] of a previous plan (a re-plan), taken as they are; or None
+    duals : that previous plan's multipliers (:class:`planner.ocp.multipliers.RaceMultipliers`,
+        on this race's distances), IPOPT's first duals; or None
     """
 
     name: str
@@ -53,6 +55,54 @@ class Start:
     shaped: bool = True
     warm: bool = False
     values_at: Callable | None = None
+    duals: object = None
+
+
+class SolvedValues:
+    """A solution's own values read on a refined mesh of its phases (a refinement round's
+    warm start): states interpolated in distance, an interval's force kept by each of its
+    parts (interval-constant controls) or interpolated (Hermite-Simpson's node and
+    midpoint forces); a :attr:`Start.values_at`.
+
+    Parameters
+    ----------
+    nodes : each phase's node distances [m]
+    values : each phase's physical values by name (:class:`planner.ocp.drive.Solution`'s)
+    """
+
+    STATES = ("speed", "time", "energy")
+    FORCES = ("drive", "regen", "brake")
+
+    def __init__(self, nodes, values):
+        self.phases = [(np.asarray(n, dtype=float), v) for n, v in zip(nodes, values)]
+
+    def __call__(self, nodes_m, time_s: float, energy_j: float) -> dict:
+        nodes = np.asarray(nodes_m, dtype=float)
+        middle = 0.5 * (nodes[0] + nodes[-1])
+        old, values = min(self.phases, key=lambda phase: max(phase[0][0] - middle, middle - phase[0][-1], 0.0))
+        out = {name: np.interp(nodes, old, np.asarray(values[name], dtype=float)) for name in self.STATES}
+        centres, old_centres = 0.5 * (nodes[1:] + nodes[:-1]), 0.5 * (old[1:] + old[:-1])
+        controls = {}
+        midpoints = "speed_mid" in values
+        for name in self.FORCES:
+            force = np.asarray(values[name], dtype=float)
+            if not midpoints:
+                held = np.clip(np.searchsorted(old, centres, side="right") - 1, 0, old.size - 2)
+                controls[name] = force[held]
+                continue
+            # nodes and midpoints as one curve along the road
+            along = np.r_[old, old_centres]
+            order = np.argsort(along, kind="stable")
+            curve = np.r_[force, np.asarray(values[name + "_mid"], dtype=float)][order]
+            controls[name] = np.interp(nodes, along[order], curve)
+            controls[name + "_mid"] = np.interp(centres, along[order], curve)
+        if midpoints:
+            along = np.r_[old, old_centres]
+            order = np.argsort(along, kind="stable")
+            curve = np.r_[np.asarray(values["speed"], dtype=float), np.asarray(values["speed_mid"], dtype=float)][order]
+            controls["speed_mid"] = np.interp(centres, along[order], curve)
+        out["controls"] = controls
+        return out
 
 
 @dataclass

@@ -236,7 +236,7 @@ def build_race_nlp(
         nodes = None
         if phase.movable:
             nodes = s0 + ca.DM(phase.tau).T * (s1 - s0)
-            program.constrain(s1 - s0, POSITION_SCALE_M, MIN_PHASE_M, np.inf)
+            program.constrain(s1 - s0, POSITION_SCALE_M, MIN_PHASE_M, np.inf, name=f"span_{index}")
         route = _phase_route(ctx, phase, nodes, guess.nodes_m, with_heading)
         bounds = _phase_bounds(
             ctx, transcription, phase, index, len(phases), guess, reserve_j, ramps, float(time_scales[index]), ratio,
@@ -246,12 +246,12 @@ def build_race_nlp(
         offsets.append(bounds.time_offset_s)
         ends_at.append(s1)
     spilled = sum((end.spilled for end in ends), ca.DM.zeros(1, 1))
-    for phase, before, after, s1 in zip(phases[:-1], ends[:-1], ends[1:], ends_at[:-1]):
+    for index, (phase, before, after, s1) in enumerate(zip(phases[:-1], ends[:-1], ends[1:], ends_at[:-1])):
         event = phase.end
         if event.kind != "night":
-            program.constrain(after.t0 - link_time(ctx, event, before.t1), 60.0)
+            program.constrain(after.t0 - link_time(ctx, event, before.t1), 60.0, name=f"link_time_{index}")
         charge = numbers.sun_scale * link_charge(ctx, event, before.t1, s1)
-        program.constrain(after.e0 - before.e1 - charge, scales.energy_j, -np.inf, 0.0)
+        program.constrain(after.e0 - before.e1 - charge, scales.energy_j, -np.inf, 0.0, name=f"link_energy_{index}")
         spilled = spilled + (before.e1 + charge - after.e0)
     if ctx.final_speed == "initial" and ctx.initial_speed_mps is None:
         # a lap from a free start speed (a fixed one fixes the finish's, capped by its limit)

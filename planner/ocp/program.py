@@ -55,7 +55,8 @@ class Program:
     def __init__(self):
         self._raw, self._lbx, self._ubx, self._x0, self._slices = [], [], [], [], {}
         self._g, self._lbg, self._ubg = [], [], []
-        self._count = 0
+        self._rows: dict = {}
+        self._count = self._row_count = 0
 
     def variable(self, name, size, scale, lower, upper, guess):
         """A vector of ``size`` physical variables ``scale * raw`` [unit of scale]."""
@@ -69,10 +70,14 @@ class Program:
         self._count += size
         return scale * raw
 
-    def constrain(self, expression, scale, lower=0.0, upper=0.0):
-        """``lower <= expression <= upper``, divided by ``scale`` [unit of the expression]."""
+    def constrain(self, expression, scale, lower=0.0, upper=0.0, name=None):
+        """``lower <= expression <= upper``, divided by ``scale`` [unit of the expression];
+        a ``name`` keeps where its rows are (their multipliers warm a later solve)."""
         size = expression.numel()
         scale = np.asarray(scale, dtype=float)
+        if name is not None:
+            self._rows[name] = (slice(self._row_count, self._row_count + size), np.broadcast_to(scale, (size,)))
+        self._row_count += size
         self._g.append(expression / ca.DM(np.broadcast_to(scale, (size,))))
         self._lbg.append(np.broadcast_to(np.asarray(lower, dtype=float) / scale, (size,)))
         self._ubg.append(np.broadcast_to(np.asarray(upper, dtype=float) / scale, (size,)))
@@ -89,6 +94,19 @@ class Program:
             if name in values:
                 x0[sl] = np.broadcast_to(np.asarray(values[name], dtype=float), (sl.stop - sl.start,)) / scale
         return x0
+
+    @property
+    def sizes(self) -> tuple[int, int]:
+        """How many raw variables and rows the program has [-]."""
+        return self._count, self._row_count
+
+    def variable_groups(self) -> dict:
+        """Every variable's name: (slice of the raw vector, scale [unit of the variable])."""
+        return {name: (sl, np.full(sl.stop - sl.start, float(scale))) for name, (sl, scale) in self._slices.items()}
+
+    def row_groups(self) -> dict:
+        """Every named row group: (slice of the rows, each row's scale [unit of the row])."""
+        return dict(self._rows)
 
     def nlp(self, objective) -> tuple[dict, dict]:
         """The problem for ``casadi.nlpsol`` and its bounds."""

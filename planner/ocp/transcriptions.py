@@ -233,7 +233,7 @@ class Transcription:
 LAUNCH_POWER_SMOOTHING_W = 1.0
 
 
-def _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun, drive, regen):
+def _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun, drive, regen, index):
     """The ceiling inside the first interval of a phase that starts at rest (trapezoidal,
     races in days).
 
@@ -250,7 +250,7 @@ def _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun,
     launched = numbers.model.traction_energy_rate(drive[0], regen[0]) * v[1] + bus[0, 1]
     ceiling = numbers.capacity_ratio * bounds.energy_ceiling
     row = energy[1] - launch_ceiling_j(ceiling, clock[1] - clock[0], bus[0, 0], launched)
-    program.constrain(row, scales.energy_j, -np.inf, 0.0)
+    program.constrain(row, scales.energy_j, -np.inf, 0.0, name=f"launch_{index}")
 
 
 def launch_ceiling_j(ceiling_j, dt_s, rest_w, launched_w):
@@ -315,8 +315,8 @@ class Trapezoidal(Transcription):
             near_full = np.maximum(guess_energy[1:], guess_energy[:-1]) > bounds.energy_ceiling - SPILL_ZONE * span
         else:
             near_full = np.asarray(bounds.spill_zone, dtype=bool)
-        program.constrain(ca.vec(defects[:2, :]), 1.0)
-        program.constrain(ca.vec(defects[2, :]), 1.0, np.where(near_full, -np.inf, 0.0), 0.0)
+        program.constrain(ca.vec(defects[:2, :]), 1.0, name=f"motion_{index}")
+        program.constrain(ca.vec(defects[2, :]), 1.0, np.where(near_full, -np.inf, 0.0), 0.0, name=f"battery_{index}")
         zone = [int(i) for i in np.flatnonzero(near_full)]
         spilled = ca.DM.zeros(1, 1)
         if zone and model.has_losses:
@@ -329,11 +329,11 @@ class Trapezoidal(Transcription):
             steps = take(energy[1:] - energy[:-1]) + take(ds) * take(numbers.model.traction_energy_rate(drive, regen))
             spilled = -ca.sum2(steps + take(clock[1:] - clock[:-1]) * 0.5 * take(bus[:, 1:] + bus[:, :-1]))
         if bounds.launch_ceiling and zone and zone[0] == 0 and bounds.speed_high[0] == 0.0 and not model.has_losses:
-            _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun, drive, regen)
+            _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun, drive, regen, index)
         if np.isfinite(car.max_drive_power_w):
-            program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w)
+            program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w, name=f"power_{index}")
         if model.has_losses:
-            _terminal_rows(program, model, outputs[2])
+            _terminal_rows(program, model, outputs[2], index)
         return PhaseEnds(v[0], v[-1], energy[0], energy[-1], clock[0], clock[-1], ca.sum2(overlap), spilled, near_full)
 
 
@@ -399,13 +399,15 @@ class HermiteSimpson(Transcription):
             pieces.append(tail)
         outputs = len(pieces[0])
         defects, power, overlap, energy_mid, *terminal = (ca.horzcat(*(p[i] for p in pieces)) for i in range(outputs))
-        program.constrain(ca.vec(defects), 1.0)
+        program.constrain(ca.vec(defects), 1.0, name=f"defects_{index}")
         if terminal:
-            _terminal_rows(program, model, terminal[0])
+            _terminal_rows(program, model, terminal[0], index)
         # the battery's bounds hold at the midpoints too (in units of the laid capacity)
-        program.constrain(ca.vec(energy_mid) / numbers.capacity_ratio, scales.energy_j, bounds.energy_floor, bounds.energy_ceiling)
+        program.constrain(
+            ca.vec(energy_mid) / numbers.capacity_ratio, scales.energy_j, bounds.energy_floor, bounds.energy_ceiling, name=f"energy_mid_{index}"
+        )
         if np.isfinite(car.max_drive_power_w):
-            program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w)
+            program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w, name=f"power_{index}")
         return PhaseEnds(v[0], v[-1], energy[0], energy[-1], clock[0], clock[-1], ca.sum2(overlap), ca.DM.zeros(1, 1))
 
 
@@ -427,17 +429,17 @@ def transcription_named(name: str) -> Transcription:
     return TRANSCRIPTIONS[name]()
 
 
-def _terminal_rows(program: Program, model: VehicleModel, terminal) -> None:
+def _terminal_rows(program: Program, model: VehicleModel, terminal, index: int) -> None:
     """The battery's terminal power limits at each interval end: rows 0 (power [W]) and,
     with internal resistance, 1 (power less the largest the pack can give there [W])."""
     scale = max(model.car.max_drive_power_w if np.isfinite(model.car.max_drive_power_w) else 1e3, 1.0)
     low = -model.max_charge_power_w
     high = model.max_discharge_power_w
     if np.isfinite(low) or np.isfinite(high):
-        program.constrain(ca.vec(terminal[0, :]), scale, low, high)
+        program.constrain(ca.vec(terminal[0, :]), scale, low, high, name=f"terminal_{index}")
     if model.has_resistance:
         # beyond V_oc^2 / 4R no current gives the power: no plan may ask for it
-        program.constrain(ca.vec(terminal[1, :]), scale, -np.inf, 0.0)
+        program.constrain(ca.vec(terminal[1, :]), scale, -np.inf, 0.0, name=f"resistance_{index}")
 
 
 def _node_powers(model: VehicleModel, speed, drive, regen, energy, sun_reference, air_speed):
