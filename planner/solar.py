@@ -154,6 +154,7 @@ class GridSpline:
         coefficients = np.linalg.solve(distance_basis, np.linalg.solve(time_basis, values.T).T)
         self.distance_grid_m = grids[0]
         self.time_grid_s = grids[1]
+        self._knots, self._degrees, self._coefficients = knots, degrees, coefficients
         spline = ca.Function.bspline(
             name + "_bspline", [list(k) for k in knots], list(coefficients.ravel(order="F")), degrees, 1
         )
@@ -178,6 +179,55 @@ class GridSpline:
         if m.is_symbolic(distance_m, time_s):
             return _call_symbolic(self.function, distance_m, time_s)
         return _call_numeric(self.function, distance_m, time_s)
+
+
+    def on_grid(self, distance_m, time_s) -> np.ndarray:
+        """The spline on the tensor grid of ``distance_m`` by ``time_s`` (numpy), of shape
+        (distances, times), zero outside its grid: the basis matrices of the two axes
+        around the coefficients (a night's charge table, 85 places by 900 times, in a few
+        milliseconds instead of 60 ms point by point).
+
+        Parameters
+        ----------
+        distance_m : distances along the route [m]
+        time_s : times since the race start [s]
+        """
+        rows, columns = (
+            _basis_matrix(np.asarray(x, dtype=float).ravel(), knots, degree)
+            for x, knots, degree in zip((distance_m, time_s), self._knots, self._degrees)
+        )
+        # only the coefficients some point reaches
+        used = [np.flatnonzero(np.any(matrix != 0.0, axis=0)) for matrix in (rows, columns)]
+        if not all(u.size for u in used):
+            return np.zeros((rows.shape[0], columns.shape[0]))
+        (a, b), (c, d) = ((u[0], u[-1] + 1) for u in used)
+        return (rows[:, a:b] @ self._coefficients[a:b, c:d]) @ columns[:, c:d].T
+
+
+def _basis_matrix(points: np.ndarray, knots: np.ndarray, degree: int) -> np.ndarray:
+    """The B-spline basis functions of ``knots`` at ``points``, one row a point (de Boor's
+    recursion, the ``degree + 1`` functions alive at each point), rows of points outside
+    the knots zero (the spline is zero there)."""
+    count = knots.size - degree - 1
+    matrix = np.zeros((points.size, count))
+    inside = (points >= knots[0]) & (points <= knots[-1])
+    x = points[inside]
+    # the knot span of each point; the last point of the last span belongs to it
+    span = np.clip(np.searchsorted(knots, x, side="right") - 1, degree, count - 1)
+    basis = [np.ones(x.size)]
+    for j in range(1, degree + 1):
+        left = [x - knots[span + 1 - r] for r in range(1, j + 1)]
+        right = [knots[span + r] - x for r in range(1, j + 1)]
+        saved, grown = np.zeros(x.size), []
+        for r in range(j):
+            temp = basis[r] / (right[r] + left[j - r - 1])
+            grown.append(saved + right[r] * temp)
+            saved = left[j - r - 1] * temp
+        basis = grown + [saved]
+    rows = np.flatnonzero(inside)
+    for r, values in enumerate(basis):
+        matrix[rows, span - degree + r] = values
+    return matrix
 
 
 def _call_numeric(function: ca.Function, distance_m, time_s):
@@ -287,6 +337,17 @@ class SolarModel:
         energies [J], one a stop
         """
         places, starts, ends = (np.asarray(values, dtype=float).ravel() for values in (distance_m, t0_s, t1_s))
+        on_grid = getattr(self, "stationary_power_grid_w", None)
+        if on_grid is not None:
+            # the stops of one span (a night's table: its places) on one grid of times
+            energies, spans = np.empty(places.size), {}
+            for k, span in enumerate(zip(starts, ends)):
+                spans.setdefault(span, []).append(k)
+            for (a, b), stops in spans.items():
+                grid = np.linspace(a, b, max(2, math.ceil(abs(b - a) / STATIONARY_ENERGY_STEP_S)) + 1)
+                power = on_grid(places[stops], grid)
+                energies[stops] = np.sum(0.5 * (power[:, 1:] + power[:, :-1]) * np.diff(grid), axis=1)
+            return energies
         grids = [np.linspace(a, b, max(2, math.ceil(abs(b - a) / STATIONARY_ENERGY_STEP_S)) + 1) for a, b in zip(starts, ends)]
         if not grids:
             return np.zeros(0)
@@ -605,6 +666,11 @@ class ClearSkySolar(SolarModel):
     def stationary_power_w(self, distance_m, time_s):
         """Clear-sky power while parked, array facing the sun [W]; also takes CasADi values."""
         return self.power_per_irradiance_m2 * self._parked(distance_m, time_s)
+
+    def stationary_power_grid_w(self, distance_m, time_s) -> np.ndarray:
+        """:meth:`stationary_power_w` at every place of ``distance_m`` [m] at every time of
+        ``time_s`` [s] (numpy): shape (places, times) [W]."""
+        return self.power_per_irradiance_m2 * self._parked.on_grid(distance_m, time_s)
 
     def reference_power_w(self, distance_m, time_s, stationary: bool = False) -> np.ndarray:
         """Power computed by pvlib directly at each point, without the splines.

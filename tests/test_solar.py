@@ -425,3 +425,32 @@ def test_many_parked_charges_at_once_equal_one_at_a_time():
     # the wave reaches 800 W: the 550 W charge limit must take its share off
     capped, free = limited.stationary_energies_j(places, starts, ends), _WavySun().stationary_energies_j(places, starts, ends)
     assert np.all(capped <= free + 1e-9) and np.sum(free - capped) > 0.05 * np.sum(free)
+
+
+def test_a_spline_on_a_tensor_grid_is_the_spline_point_by_point(stuart_highway):
+    """:meth:`GridSpline.on_grid` (the basis matrices of both axes around the
+    coefficients) against the spline's own CasADi function point by point, inside, on the
+    edges and outside its grid (zero there); and the parked charges that use it against
+    the trapezoid of point-by-point powers.  Catches a basis function shifted by one knot
+    span, the last point of the grid dropped, values outside the grid not zero, or the
+    places and times of a table crossed."""
+    sun = stuart_highway
+    spline = sun._parked
+    distance, time = spline.distance_grid_m, spline.time_grid_s
+    places = np.r_[distance[0] - 10.0, distance[0], np.linspace(distance[0], distance[-1], 17)[1:-1] + 3.7, distance[-1], distance[-1] + 10.0]
+    times = np.r_[time[0] - 5.0, time[0], np.linspace(time[0], time[-1], 41)[1:-1] + 11.0, time[-1], time[-1] + 5.0]
+    on_grid = spline.on_grid(places, times)
+    point_by_point = spline(np.repeat(places, times.size), np.tile(times, places.size)).reshape(places.size, times.size)
+    assert on_grid.shape == (places.size, times.size)
+    assert np.max(np.abs(on_grid - point_by_point)) <= 1e-12 * np.max(np.abs(point_by_point))
+    assert np.all(on_grid[[0, -1], :] == 0.0) and np.all(on_grid[:, [0, -1]] == 0.0)
+    assert np.max(np.abs(on_grid)) > 100.0  # the test reaches the day
+    # a night's table: many places, one span; and stops of their own spans
+    starts = np.r_[np.full(6, 30_000.0), 20_000.0, 60_000.0]
+    ends = np.r_[np.full(6, 30_000.0 + 15 * 3600.0), 21_800.0, 65_000.0]
+    where = np.r_[np.linspace(1e4, 2.8e5, 6), 1.5e5, 2.5e5]
+    charges = sun.stationary_energies_j(where, starts, ends)
+    for place, a, b, charge in zip(where, starts, ends, charges):
+        grid = np.linspace(a, b, max(2, int(np.ceil((b - a) / 60.0))) + 1)
+        power = sun.stationary_power_w(np.full(grid.size, place), grid)
+        assert charge == pytest.approx(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(grid)), rel=1e-12)
