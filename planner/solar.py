@@ -337,28 +337,23 @@ class SolarModel:
         energies [J], one a stop
         """
         places, starts, ends = (np.asarray(values, dtype=float).ravel() for values in (distance_m, t0_s, t1_s))
-        on_grid = getattr(self, "stationary_power_grid_w", None)
+        energies = np.zeros(places.size)
+        # the class's own (a wrapper forwarding attributes to its base must not hand over the base's)
+        on_grid = getattr(type(self), "stationary_power_grid_w", None)
+        alone = np.arange(places.size)
         if on_grid is not None:
-            # the stops of one span (a night's table: its places) on one grid of times
-            energies, spans = np.empty(places.size), {}
+            # the places of one span (a night's table) on one grid of times, in one product
+            spans = {}
             for k, span in enumerate(zip(starts, ends)):
                 spans.setdefault(span, []).append(k)
             for (a, b), stops in spans.items():
-                grid = np.linspace(a, b, max(2, math.ceil(abs(b - a) / STATIONARY_ENERGY_STEP_S)) + 1)
-                power = on_grid(places[stops], grid)
-                energies[stops] = np.sum(0.5 * (power[:, 1:] + power[:, :-1]) * np.diff(grid), axis=1)
-            return energies
-        grids = [np.linspace(a, b, max(2, math.ceil(abs(b - a) / STATIONARY_ENERGY_STEP_S)) + 1) for a, b in zip(starts, ends)]
-        if not grids:
-            return np.zeros(0)
-        times = np.concatenate(grids)
-        sizes = [grid.size for grid in grids]
-        power = np.broadcast_to(np.asarray(self.stationary_power_w(np.repeat(places, sizes), times), dtype=float), times.shape)
-        energies, first = np.empty(len(grids)), 0
-        for k, grid in enumerate(grids):
-            own = power[first : first + grid.size]
-            energies[k] = np.sum(0.5 * (own[1:] + own[:-1]) * np.diff(grid))
-            first += grid.size
+                if len(stops) > 1:
+                    grid = np.linspace(a, b, max(2, math.ceil(abs(b - a) / STATIONARY_ENERGY_STEP_S)) + 1)
+                    power = on_grid(self, places[stops], grid)
+                    energies[stops] = np.sum(0.5 * (power[:, 1:] + power[:, :-1]) * np.diff(grid), axis=1)
+            alone = np.asarray([stops[0] for stops in spans.values() if len(stops) == 1], dtype=int)
+        if alone.size:
+            energies[alone] = _energies_point_by_point(self, places[alone], starts[alone], ends[alone])
         return energies
 
     def __init_subclass__(cls, **kwargs):
@@ -374,6 +369,21 @@ class SolarModel:
         ----------
         time_s : the plan's clock, seconds since the start [s]
         """
+
+
+def _energies_point_by_point(model, places, starts, ends) -> np.ndarray:
+    """Parked charges of stops on spans of their own, every stop's times in one call of
+    ``model.stationary_power_w`` [J]."""
+    grids = [np.linspace(a, b, max(2, math.ceil(abs(b - a) / STATIONARY_ENERGY_STEP_S)) + 1) for a, b in zip(starts, ends)]
+    times = np.concatenate(grids)
+    sizes = [grid.size for grid in grids]
+    power = np.broadcast_to(np.asarray(model.stationary_power_w(np.repeat(places, sizes), times), dtype=float), times.shape)
+    energies, first = np.empty(len(grids)), 0
+    for k, grid in enumerate(grids):
+        own = power[first : first + grid.size]
+        energies[k] = np.sum(0.5 * (own[1:] + own[:-1]) * np.diff(grid))
+        first += grid.size
+    return energies
 
 
 def _energies_one_by_one(model, distance_m, t0_s, t1_s) -> np.ndarray:

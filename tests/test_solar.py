@@ -431,9 +431,10 @@ def test_a_spline_on_a_tensor_grid_is_the_spline_point_by_point(stuart_highway):
     """:meth:`GridSpline.on_grid` (the basis matrices of both axes around the
     coefficients) against the spline's own CasADi function point by point, inside, on the
     edges and outside its grid (zero there); and the parked charges that use it against
-    the trapezoid of point-by-point powers.  Catches a basis function shifted by one knot
-    span, the last point of the grid dropped, values outside the grid not zero, or the
-    places and times of a table crossed."""
+    the trapezoid of point-by-point powers, for the sun and for a car's charge-limited
+    parked array around it.  Catches a basis function shifted by one knot span, the last
+    point of the grid dropped, values outside the grid not zero, the places and times of
+    a table crossed, or a wrapper's limit bypassed by the base's fast path."""
     sun = stuart_highway
     spline = sun._parked
     distance, time = spline.distance_grid_m, spline.time_grid_s
@@ -449,8 +450,17 @@ def test_a_spline_on_a_tensor_grid_is_the_spline_point_by_point(stuart_highway):
     starts = np.r_[np.full(6, 30_000.0), 20_000.0, 60_000.0]
     ends = np.r_[np.full(6, 30_000.0 + 15 * 3600.0), 21_800.0, 65_000.0]
     where = np.r_[np.linspace(1e4, 2.8e5, 6), 1.5e5, 2.5e5]
-    charges = sun.stationary_energies_j(where, starts, ends)
-    for place, a, b, charge in zip(where, starts, ends, charges):
-        grid = np.linspace(a, b, max(2, int(np.ceil((b - a) / 60.0))) + 1)
-        power = sun.stationary_power_w(np.full(grid.size, place), grid)
-        assert charge == pytest.approx(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(grid)), rel=1e-12)
+    from planner.problem import VehicleModel
+    from helpers import make_scenario
+
+    # and through the parked array of a car with a 300 W charge limit, which forwards
+    # what it does not give itself to the sun: its limit must hold in a night's table too
+    limited = VehicleModel(make_scenario(battery={"max_charge_power_w": 300.0}), sun).solar_model
+    for model in (sun, limited):
+        charges = model.stationary_energies_j(where, starts, ends)
+        for place, a, b, charge in zip(where, starts, ends, charges):
+            grid = np.linspace(a, b, max(2, int(np.ceil((b - a) / 60.0))) + 1)
+            power = model.stationary_power_w(np.full(grid.size, place), grid)
+            assert charge == pytest.approx(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(grid)), rel=1e-12)
+    capped, free = limited.stationary_energies_j(where, starts, ends), sun.stationary_energies_j(where, starts, ends)
+    assert np.all(capped <= free + 1e-6) and capped[6] < 0.5 * free[6]  # the midday stop: the cap bites
