@@ -36,6 +36,7 @@ from ..plan import J_PER_WH, Plan
 from . import check as checks
 from . import compiled
 from .guesses import (
+    SolvedValues,
     Start,
     check_climbable,
     cruise_guess,
@@ -706,7 +707,10 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
         meshes += 1
         largest = max(largest, sum(p.tau.size for p in phases))
         args = (ctx, solution.ordering, phases, solution.nights)
-        candidate = solve_mesh(*args, [replace(previous, name="previous mesh")], transcription, first.scales, run, reserve_j, refined_limits())
+        # the last round's own values and multipliers, read on the finer mesh: IPOPT
+        # starts near the optimum (the ASC route's four rounds: 90 iterations, not 266)
+        warm = replace(previous, name="previous mesh", values_at=SolvedValues(solution.nodes, solution.values), duals=solution.multipliers)
+        candidate = solve_mesh(*args, [warm], transcription, first.scales, run, reserve_j, refined_limits())
         if candidate is None:
             # a refined mesh may fail from the previous plan (a local optimum whose pulses
             # the finer mesh cannot follow): the first guesses, on the new mesh
