@@ -4,8 +4,9 @@ re-plan of the rest of the race starts IPOPT at the duals as well as at the valu
 From a plan's own state a re-plan's optimum is the plan's rest (the principle of
 optimality), and so are its multipliers: each constraint's price in seconds of arrival
 per unit of the constraint.  Started at the plan's values alone, IPOPT spends most of a
-warm re-plan finding those prices again (11 iterations on the rest of the WSC against 3
-with them).  Each multiplier is stored in physical units, per second of arrival and per
+warm re-plan finding those prices again (the rest of the WSC from half-way: 11 iterations,
+against 4 to 5 from the plan's multipliers and 3 from the rest's own).  Refinement rounds
+start from the last round's the same way.  Each multiplier is stored in physical units, per second of arrival and per
 unit of its variable or row, so that it carries over to an NLP scaled otherwise; a
 phase's groups are read at the distances of the new nodes or intervals.  A collocated
 row's price is the price density of its continuous constraint times the road it stands
