@@ -708,9 +708,11 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
         largest = max(largest, sum(p.tau.size for p in phases))
         args = (ctx, solution.ordering, phases, solution.nights)
         # the last round's own values and multipliers, read on the finer mesh: IPOPT
-        # starts near the optimum (the ASC route's four rounds: 90 iterations, not 266)
+        # starts near the optimum (the ASC route's four rounds: 90 iterations, not 266);
+        # should that fail, its speeds alone from a cold start, as before (corpus case 35)
         warm = replace(previous, name="previous mesh", values_at=SolvedValues(solution.nodes, solution.values), duals=solution.multipliers)
-        candidate = solve_mesh(*args, [warm], transcription, first.scales, run, reserve_j, refined_limits())
+        cold = replace(previous, name="previous mesh's speeds")
+        candidate = solve_mesh(*args, [warm, cold], transcription, first.scales, run, reserve_j, refined_limits())
         if candidate is None:
             # a refined mesh may fail from the previous plan (a local optimum whose pulses
             # the finer mesh cannot follow): the first guesses, on the new mesh
