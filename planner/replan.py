@@ -35,7 +35,7 @@ import numpy as np
 
 from .environment import models_for
 from .errors import InputError
-from .ocp.phases import MIN_PHASE_M, Event, Phase, RaceClock, position
+from .ocp.phases import MIN_PHASE_M, Event, Phase, RaceClock, phase_holding, position
 from .problem import VehicleModel, node_speed_limits
 from .route import Route
 from .tables import number_column
@@ -425,13 +425,19 @@ def read_previous_plan(folder) -> tuple[dict[str, np.ndarray], dict | None]:
     return columns, summary
 
 
+def profile_energy_j(profile: dict, capacity_j: float) -> np.ndarray:
+    """A previous plan's battery energy at its rows [J]: its ``battery_energy_wh``, or its
+    SOC times ``capacity_j`` [J] where it has none."""
+    return profile["battery_energy_wh"] * 3600.0 if "battery_energy_wh" in profile else profile["soc"] * capacity_j
+
+
 def keeps_to_plan(profile: dict, distance_m: float, time_s: float, energy_j: float, capacity_j: float) -> bool:
     """True when a car at ``distance_m`` [m] departing at ``time_s`` [s] with ``energy_j``
     [J] is where a previous plan (its ``profile.csv`` columns) has it, within
     ``ON_PLAN_CLOCK_S`` and ``ON_PLAN_ENERGY_SHARE`` of ``capacity_j`` [J] (at an event,
     anywhere between its arrival and departure)."""
     distance = np.asarray(profile["distance_m"], dtype=float)
-    energy = profile["battery_energy_wh"] * 3600.0 if "battery_energy_wh" in profile else profile["soc"] * capacity_j
+    energy = profile_energy_j(profile, capacity_j)
     first = int(np.clip(np.searchsorted(distance, distance_m, side="left"), 1, distance.size - 1))
     last = int(np.clip(np.searchsorted(distance, distance_m, side="right"), 1, distance.size - 1))
     near = lambda column, k: float(np.interp(distance_m, distance[k - 1 : k + 1], np.asarray(column, dtype=float)[k - 1 : k + 1]))
@@ -471,7 +477,7 @@ class PreviousValues:
     def __init__(self, profile: dict, offset_m: float, capacity_j: float, midpoints: bool = False):
         self.midpoints = bool(midpoints)
         distance = np.asarray(profile["distance_m"], dtype=float) - offset_m
-        energy = profile["battery_energy_wh"] * 3600.0 if "battery_energy_wh" in profile else profile["soc"] * capacity_j
+        energy = profile_energy_j(profile, capacity_j)
         columns = {"speed": profile["speed_mps"], "time": profile["time_s"], "energy": energy}
         columns.update({name: profile.get(column, profile.get("drive_force_n") if name == "drive" else None) for name, column in self.FORCES.items()})
         self.length_m = float(distance[-1])
@@ -485,8 +491,7 @@ class PreviousValues:
 
     def __call__(self, nodes_m, time_s: float, energy_j: float) -> dict:
         nodes = np.asarray(nodes_m, dtype=float)
-        middle = 0.5 * (nodes[0] + nodes[-1])
-        distance, columns = min(self.phases, key=lambda phase: max(phase[0][0] - middle, middle - phase[0][-1], 0.0))
+        distance, columns = phase_holding(self.phases, nodes)
         # read on the plan's phase stretched onto this one (a day's end moves); the first
         # phase from the car's place, the others from their event
         low, high = (float(nodes[0]) if nodes[0] < NODE_MERGE_M else float(distance[0])), float(distance[-1])

@@ -180,7 +180,6 @@ class GridSpline:
             return _call_symbolic(self.function, distance_m, time_s)
         return _call_numeric(self.function, distance_m, time_s)
 
-
     def on_grid(self, distance_m, time_s) -> np.ndarray:
         """The spline on the tensor grid of ``distance_m`` by ``time_s`` (numpy), of shape
         (distances, times), zero outside its grid: the basis matrices of the two axes

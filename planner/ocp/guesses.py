@@ -25,7 +25,7 @@ from ..plan import J_PER_WH
 from ..problem import CREEP_SPEED, KPH, VehicleModel
 from ..resimulate import resimulate
 from ..solar import ConstantSolar
-from .phases import DEADLINE, MIN_PHASE_M, Event, RaceContext, link_charge, link_time, phase_boundary, position
+from .phases import DEADLINE, MIN_PHASE_M, Event, RaceContext, link_charge, link_time, phase_boundary, phase_holding, position
 
 #: Most days a race may take [-].
 MAX_DAYS = 40
@@ -78,29 +78,23 @@ class SolvedValues:
 
     def __call__(self, nodes_m, time_s: float, energy_j: float) -> dict:
         nodes = np.asarray(nodes_m, dtype=float)
-        middle = 0.5 * (nodes[0] + nodes[-1])
-        old, values = min(self.phases, key=lambda phase: max(phase[0][0] - middle, middle - phase[0][-1], 0.0))
+        old, values = phase_holding(self.phases, nodes)
         out = {name: np.interp(nodes, old, np.asarray(values[name], dtype=float)) for name in self.STATES}
         centres, old_centres = 0.5 * (nodes[1:] + nodes[:-1]), 0.5 * (old[1:] + old[:-1])
         controls = {}
-        midpoints = "speed_mid" in values
-        for name in self.FORCES:
-            force = np.asarray(values[name], dtype=float)
-            if not midpoints:
-                held = np.clip(np.searchsorted(old, centres, side="right") - 1, 0, old.size - 2)
-                controls[name] = force[held]
-                continue
+        if "speed_mid" not in values:
+            held = np.clip(np.searchsorted(old, centres, side="right") - 1, 0, old.size - 2)
+            controls = {name: np.asarray(values[name], dtype=float)[held] for name in self.FORCES}
+        else:
             # nodes and midpoints as one curve along the road
             along = np.r_[old, old_centres]
             order = np.argsort(along, kind="stable")
-            curve = np.r_[force, np.asarray(values[name + "_mid"], dtype=float)][order]
-            controls[name] = np.interp(nodes, along[order], curve)
-            controls[name + "_mid"] = np.interp(centres, along[order], curve)
-        if midpoints:
-            along = np.r_[old, old_centres]
-            order = np.argsort(along, kind="stable")
-            curve = np.r_[np.asarray(values["speed"], dtype=float), np.asarray(values["speed_mid"], dtype=float)][order]
-            controls["speed_mid"] = np.interp(centres, along[order], curve)
+            curve = lambda at_nodes, at_middles: np.r_[np.asarray(at_nodes, dtype=float), np.asarray(at_middles, dtype=float)][order]
+            for name in self.FORCES:
+                force = curve(values[name], values[name + "_mid"])
+                controls[name] = np.interp(nodes, along[order], force)
+                controls[name + "_mid"] = np.interp(centres, along[order], force)
+            controls["speed_mid"] = np.interp(centres, along[order], curve(values["speed"], values["speed_mid"]))
         out["controls"] = controls
         return out
 

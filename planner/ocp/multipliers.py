@@ -20,6 +20,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .phases import phase_holding
+
 #: Widest row group laid per interval (rows per interval) [-].
 MOST_ROWS_PER_INTERVAL = 8
 #: Shortest road an entry is taken to stand for (a phase's lone end node) [m].
@@ -99,8 +101,7 @@ class RaceMultipliers:
         the group is), read from the phase that holds it [s per unit]; None where it has
         no such group."""
         nodes = np.asarray(nodes_m, dtype=float) + offset_m - self.offset_m
-        middle = 0.5 * (nodes[0] + nodes[-1])
-        old_nodes, groups = min(self.phases, key=lambda phase: max(phase[0][0] - middle, middle - phase[0][-1], 0.0))
+        _, groups = phase_holding(self.phases, nodes)
         if kind not in groups:
             return None
         where_old, old = groups[kind]

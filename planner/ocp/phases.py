@@ -594,6 +594,14 @@ class Phase:
         return "night" in (self.start.kind, self.end.kind) or self.end.kind == "deadline"
 
 
+def phase_holding(phases, nodes_m):
+    """Of ``phases``, pairs (node distances [m], values), the one whose stretch holds the
+    middle of ``nodes_m`` [m] (or lies nearest it): where a solved phase is read for a
+    phase laid anew on another mesh."""
+    middle = 0.5 * (float(nodes_m[0]) + float(nodes_m[-1]))
+    return min(phases, key=lambda phase: max(phase[0][0] - middle, middle - phase[0][-1], 0.0))
+
+
 def position(ctx: RaceContext, event: Event, nights: dict) -> float:
     """Distance of an event [m]: fixed, or the current value of a day end."""
     if event.kind == "start":
