@@ -270,6 +270,22 @@ class Route:
         mean = rise / np.where(same, 1.0, run)
         return np.where(same, self.grade_at(s0), mean)
 
+    def segment_grade_at(self, s) -> np.ndarray:
+        """Grade (rise over run) of the polyline segment between the route's points that
+        holds each distance: the segment ahead at a point, the end segments beyond the ends.
+
+        Parameters
+        ----------
+        s : distance(s) along the route [m]
+
+        Returns
+        -------
+        grade, shaped like ``s`` [-]
+        """
+        points = self.distance_m
+        segment = np.clip(np.searchsorted(points, np.asarray(s, dtype=float), side="right") - 1, 0, points.size - 2)
+        return (self.elevation_m[segment + 1] - self.elevation_m[segment]) / (points[segment + 1] - points[segment])
+
     def total_climb_m(self) -> float:
         """Sum of the positive elevation steps between consecutive nodes [m]."""
         return float(np.sum(np.clip(np.diff(self.elevation_m), 0.0, None)))

@@ -173,14 +173,23 @@ def test_a_movable_phase_climbs_the_route_the_check_drives():
     assert np.max(np.abs(spline_only - own)) > 1e-3, "the spline alone rounds the route's grade changes"
     laid = np.asarray(splines.interval_grade_rad(row, nodes), dtype=float).ravel()
     assert np.max(np.abs(laid - own)) < 1e-9
-    # moved by a few metres (a day's end the solve shifts), the grades follow the spline's change
-    moved = np.asarray(splines.interval_grade_rad(ca.DM(nodes + 3.0).T, nodes), dtype=float).ravel()
-    assert np.max(np.abs(moved - own)) < 0.1 * np.max(np.abs(spline_only - own))
+    # moved by some metres (a day's end the solve shifts), the grades stay the route's own
+    # wherever neither node crosses one of the route's points; across one they are off by
+    # at most the grade change there times the move over the interval
+    shift = 20.0
+    moved = np.sin(np.asarray(splines.interval_grade_rad(ca.DM(nodes + shift).T, nodes), dtype=float).ravel())
+    truth = route.mean_grade_between(nodes[:-1] + shift, nodes[1:] + shift)
+    crosses = np.floor((nodes + shift) / 400.0) != np.floor(nodes / 400.0)
+    kept = ~(crosses[:-1] | crosses[1:])
+    assert kept.sum() > 0.8 * kept.size and (~kept).any(), "the move must keep most intervals and cross some"
+    assert np.max(np.abs(moved - truth)[kept]) < 1e-9
+    grade_change = np.max(np.abs(np.diff(np.diff(route.elevation_m) / 400.0)))
+    assert np.max(np.abs(moved - truth)) <= grade_change * shift / np.min(np.diff(nodes)) + 1e-12
 
 
 def test_a_squeezed_interval_of_a_movable_phase_has_a_finite_grade():
     """A movable phase's interval grades take the route's own elevation at the guessed
-    nodes, moved by the spline's change.  At IPOPT's trial points an interval can be far
+    nodes, moved along the route's segment there.  At IPOPT's trial points an interval can be far
     shorter than that correction (seen: robustness case 231, whose first ordering ended at
     iteration 0 on "invalid number", arcsin of a rise per distance above 1).  At the guess
     the grade is the route's own; squeezed to 0.3 m, it stays a number, at most
@@ -192,13 +201,14 @@ def test_a_squeezed_interval_of_a_movable_phase_has_a_finite_grade():
 
     route = Route.from_arrays([0.0, 300.0, 600.0, 900.0, 1200.0], [0.0, 30.0, 0.0, 30.0, 0.0], name="zigzag")
     splines = RouteSplines(route, with_heading=False)
-    guess = np.array([150.0, 300.0, 450.0])
+    guess = np.array([150.0, 250.0, 310.0])
     nodes = ca.MX.sym("s", 1, 3)
     grades = ca.Function("grades", [nodes], [splines.interval_grade_rad(nodes, guess)])
     at_guess = np.asarray(grades(guess.reshape(1, 3))).ravel()
     own = np.diff(route.elevation_at(guess)) / np.diff(guess)
     assert np.allclose(np.sin(at_guess), own, atol=1e-9)
-    squeezed = np.asarray(grades(np.array([[150.0, 300.0, 300.3]]))).ravel()
+    # the third node carried back across the crest at 300 m on its own segment's slope
+    squeezed = np.asarray(grades(np.array([[150.0, 279.7, 280.0]]))).ravel()
     assert np.all(np.isfinite(squeezed)) and np.max(np.abs(np.sin(squeezed))) <= MAX_CLIMB + 1e-12
     assert abs(np.sin(squeezed[1])) == pytest.approx(MAX_CLIMB), "the squeeze must reach the clamp, or the test tests nothing"
     assert physics.climb_angle(0.5) == pytest.approx(np.arcsin(0.5))

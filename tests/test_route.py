@@ -604,3 +604,13 @@ def test_a_broken_kml_file_is_one_sentence(tmp_path):
     path = write(tmp_path, "broken.kml", "<kml><Document><Placemark>")
     with pytest.raises(InputError, match=r"is not a readable KML file"):
         load_route(path)
+
+
+def test_the_segment_grade_is_the_chord_of_the_segment_holding_each_distance():
+    """By hand on a 100 m rise of 10 m and a 200 m fall of 10 m: the rising segment's 0.1
+    before 100 m, the falling one's -0.05 from the point at 100 m on (the segment ahead),
+    and the end segments beyond the ends.  Catches an off-by-one segment at the points
+    (a movable phase's nodes on a route point would climb the wrong segment)."""
+    route = Route.from_arrays([0.0, 100.0, 300.0], [0.0, 10.0, 0.0], name="crest")
+    grades = route.segment_grade_at([-5.0, 0.0, 50.0, 99.9, 100.0, 250.0, 300.0, 400.0])
+    assert np.allclose(grades, [0.1, 0.1, 0.1, 0.1, -0.05, -0.05, -0.05, -0.05], atol=1e-15)

@@ -142,6 +142,7 @@ class Solution:
     parameter_keys : the NLP's parameters, dotted scenario keys
     gradient : the derivative of :attr:`score` by each parameter at the optimum, from
         IPOPT's multipliers [s or m per unit of the key] (:mod:`planner.ocp.sensitivity`)
+    laid_nights : the day-end distances the movable phases' route data was laid at [m]
     """
 
     ordering: tuple
@@ -160,6 +161,7 @@ class Solution:
     limits: tuple | None = None
     reserve_j: float = 0.0
     multipliers: RaceMultipliers | None = field(default=None, repr=False)
+    laid_nights: dict = field(default_factory=dict)
 
     @property
     def distance_m(self) -> float:
@@ -451,7 +453,7 @@ def solve_mesh(ctx, ordering, phases, nights, starts, transcription, scales, run
             return Solution(
                 tuple(ordering), phases, solved_nights, nodes, values, arrival, count, describe_status(status), seconds,
                 start.name, problem.parameters.keys, gradient, raw, limits, reserve_j,
-                RaceMultipliers.of(problem.program, raw, nodes, problem.objective_scale),
+                RaceMultipliers.of(problem.program, raw, nodes, problem.objective_scale), dict(guessed_nights),
             )
     return None
 
@@ -538,9 +540,9 @@ def cautious_orderings(ctx: RaceContext, first: FirstGuess, tried):
     found = []
     for share in CAUTIOUS_CRUISE_SHARES if first.cruise_mps else ():
         cruise = simulate_cruise(ctx, share * first.cruise_mps, cautious=True)
-        if not math.isfinite(cruise.finish_s) or cruise.ordering in tried or any(cruise.ordering == o for o, _, _ in found):
-            continue
         start = Start(f"cautious cruise at {cruise.speed_mps * 3.6:.1f} km/h", lambda s, c=cruise.speed_mps: np.full(np.shape(s), c))
+        if not math.isfinite(cruise.finish_s) or (cruise.ordering, start.name) in tried or any(cruise.ordering == o for o, _, _ in found):
+            continue
         found.append((cruise.ordering, dict(cruise.night_m), [start]))
     return found
 
@@ -566,12 +568,12 @@ def search_orderings(ctx: RaceContext, options: SolveOptions, transcription, fir
         )
         ctx.report("ordering" if ctx.has_events else "first mesh", ordering=history[-1]["ordering"], nodes=sum(p.tau.size for p in phases), arrival_s=history[-1]["arrival_time_s"], status=history[-1]["status"])
         if solution is None:
-            failed.add(ordering)
+            failed |= {(ordering, start.name) for start in starts}
             if solutions or not ctx.has_events:
                 break
             if fallbacks is None:
                 fallbacks = cautious_orderings(ctx, first, failed)
-            fallbacks = [f for f in fallbacks if f[0] not in failed]
+            fallbacks = [f for f in fallbacks if (f[0], f[2][0].name) not in failed]
             if not fallbacks:
                 break
             ordering, nights, starts = fallbacks.pop(0)
@@ -639,6 +641,36 @@ def _plans(ctx, solution: Solution):
     return plans, checks.check_race(ctx.model, plans, ctx.route, ctx.min_energy_j, ctx.max_energy_j)
 
 
+#: A solve whose movable day ends moved more than this from where their phases' route data
+#: (grades, speed limits) was laid is solved again, laid at its own day ends [m] ...
+SETTLE_M = 1.0
+#: ... at most this many times [-].
+MAX_SETTLES = 1
+
+
+def settled(ctx: RaceContext, solution: Solution, transcription, scales, run: _Run, reserve_j=0.0, limits=None) -> Solution:
+    """The solution solved again from itself, primal and dual, with its movable phases'
+    route data laid at its own day ends, until they stay within :data:`SETTLE_M` of where
+    they were laid; the last solve that converged.
+
+    A movable phase's grades and speed limits are exact at the nodes it was laid on and
+    first-order off them: a day's end that moved by a segment of the route misplaces its
+    grade changes, an energy error that no refinement removes (corpus case 44 stayed
+    0.14-0.26 % off through seven rounds; laid again at its own day ends, 0.012 %).
+    """
+    for _ in range(MAX_SETTLES):
+        moved = [abs(at - solution.laid_nights.get(day, at)) for day, at in solution.nights.items()]
+        if max(moved, default=0.0) <= SETTLE_M:
+            break
+        warm = Start("the same mesh laid at its day ends", solution.speed_function(), shaped=False,
+                     values_at=SolvedValues(solution.nodes, solution.values), duals=solution.multipliers)
+        again = solve_mesh(ctx, solution.ordering, solution.phases, solution.nights, [warm], transcription, scales, run, reserve_j, limits)
+        if again is None:
+            break
+        solution = again
+    return solution
+
+
 def refinement_stalls(errors, options: SolveOptions) -> bool:
     """Whether the refinement has stalled: after two rounds the largest re-simulation
     error (``errors``: time, energy or floor dip, one per round, the first mesh's first [-]) is still above
@@ -652,7 +684,7 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
 
     Returns (solution, plans, check, refinement rounds, floor reserve [J], meshes, largest node count).
     """
-    solution = best
+    solution = settled(ctx, best, transcription, first.scales, run)
     plans, check = _plans(ctx, solution)
     bookkeeping = transcription.name == "trapezoidal"
     rounds = options.max_refinements if options.refine else 0
@@ -699,7 +731,7 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
                 candidate = solve_mesh(ctx, solution.ordering, solution.phases, solution.nights, [previous], transcription, first.scales, run, reserve_j, limits)
                 if candidate is None:
                     break
-                solution = candidate
+                solution = settled(ctx, candidate, transcription, first.scales, run, reserve_j, limits)
                 plans, check = _plans(ctx, solution)
                 continue
             break
@@ -720,7 +752,7 @@ def refine(ctx: RaceContext, options: SolveOptions, transcription, best: Solutio
         if candidate is None:
             ctx.report("mesh round", round=round_index, nodes=sum(p.tau.size for p in phases), arrival_s=None, status="failed; the last plan stands")
             break  # the last good plan stands
-        solution = candidate
+        solution = settled(ctx, candidate, transcription, first.scales, run, reserve_j, refined_limits())
         plans, check = _plans(ctx, solution)
         ctx.report("mesh round", round=round_index, nodes=solution.node_count, arrival_s=solution.arrival_s, status=solution.status, deviation=max(check.time_error, check.energy_error))
     if accepted is not None and accepted[0] is not solution and not check.within_tolerance:

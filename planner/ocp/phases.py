@@ -253,17 +253,22 @@ class RouteSplines:
         """Mean road angle [rad] of each interval between consecutive node distances [m] (a row).
 
         ``guess_m``: the nodes' guessed distances [m]; the elevation is then the route's
-        own there (linear between its points, as the check drives it), moved by the
-        spline's change from there.  The spline alone rounds the route's grade changes:
-        a plan that coasts through them is charged nothing where the route climbs more
-        than the spline, and credited where it climbs less, an energy error of the
-        route's that no refinement removes.
+        own there (linear between its points, as the check drives it), moved along the
+        route's segment there: exact while a node stays on that segment.  The spline
+        alone rounds the route's grade changes: a plan that coasts through them is
+        charged nothing where the route climbs more than the spline, and credited where
+        it climbs less, an energy error that no refinement removes; moved by the
+        spline's change, a day's end that moved a few segments left its nodes' grade
+        changes off by the spline's rounding (:func:`planner.ocp.drive.settled`).
         """
-        elevation = self._apply(self._elevation, distance)
-        if guess_m is not None:
+        if guess_m is None:
+            elevation = self._apply(self._elevation, distance)
+        else:
+            # exact while a node stays on its guess's segment of the route's polyline
             guess = np.asarray(guess_m, dtype=float)
-            spline = np.asarray(self._elevation(ca.DM(guess).T), dtype=float).ravel()
-            elevation = elevation + ca.DM(np.asarray(self.route.elevation_at(guess), dtype=float) - spline).T
+            at_guess = np.asarray(self.route.elevation_at(guess), dtype=float)
+            slope = self.route.segment_grade_at(guess)
+            elevation = ca.DM(at_guess).T + ca.DM(slope).T * (distance - ca.DM(guess).T)
         rise, run = elevation[:, 1:] - elevation[:, :-1], distance[:, 1:] - distance[:, :-1]
         # IPOPT's trial points may squeeze an interval under its rise (the guess's elevation
         # correction stays with the node): arcsin of more than 1 is NaN, which ends the solve
