@@ -212,3 +212,28 @@ def test_a_squeezed_interval_of_a_movable_phase_has_a_finite_grade():
     assert np.all(np.isfinite(squeezed)) and np.max(np.abs(np.sin(squeezed))) <= MAX_CLIMB + 1e-12
     assert abs(np.sin(squeezed[1])) == pytest.approx(MAX_CLIMB), "the squeeze must reach the clamp, or the test tests nothing"
     assert physics.climb_angle(0.5) == pytest.approx(np.arcsin(0.5))
+
+
+# --------------------------------------------------------------------------------------
+# A first mesh too coarse for the terrain
+# --------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_a_race_whose_first_mesh_finds_no_plan_plans_on_half_the_step():
+    """Catches a race given up when its first mesh leaves IPOPT no feasible point: the
+    robustness benchmark's case 348 of seed 1 (79 km of hills 1.9 km long on a 1,585 m
+    step, seven stops, a battery at 1.77 times the need) ended after one solve in "the
+    constraints cannot all be met" from the fastest cruise and from the cautious one.  On
+    half the step (or a quarter) it plans, and each phase driven forward with its held forces (scipy,
+    the route's own elevation) arrives on time with its battery."""
+    from test_robustness import assert_driven_forward_in_days, generator
+
+    case = generator.corpus_case(1, 348, 5.0, 100.0, label="seed 1 case 348")
+    assert case.multiday and case.step_m > 1500.0, "the benchmark's generator no longer draws this race"
+    scenario, route = case.scenario(), case.route()
+    plan = solve(scenario, route, SolveOptions(quiet=True))
+    coarser = plan.summary_extra["coarser_first_meshes"]
+    # which finer step IPOPT first succeeds on varies with the evaluation path (compiled
+    # or interpreted): half the step, or a quarter
+    steps = [c["step_m"] for c in coarser]
+    assert steps[0] == pytest.approx(case.step_m) and np.allclose(np.diff(steps), -0.5 * np.asarray(steps[:-1]))
+    assert_driven_forward_in_days(plan, scenario, route)

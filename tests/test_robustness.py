@@ -192,10 +192,15 @@ def test_random_race_in_days_ends_in_a_consistent_plan_or_a_clear_sentence(index
             pytest.fail(f"case {index}: a solver failure outside the named list: {error}")
         return
     assert index not in ALLOWED_MULTIDAY_FAILURES, f"case {index} now gives a plan: remove it from the list"
-    # each driving phase, driven forward from its planned speeds with its own forces
-    # (the multi-day transcription holds interval forces) from the phase's planned
-    # battery, arrives on time, reaches its speeds and ends with its battery; the charge
-    # taken at the links is the planner's own check's business here
+    assert_driven_forward_in_days(plan, scenario, route)
+
+
+def assert_driven_forward_in_days(plan, scenario, route) -> None:
+    """Each driving phase of a plan in days, driven forward from its planned speeds with
+    its own forces (interval forces held) from the phase's planned battery, arrives on
+    time, reaches its speeds and ends with its battery; the planner's own re-simulation
+    agrees, and the battery stays at or below ``max_soc``.  The charge taken at the links
+    is the planner's own check's business here."""
     for phase in phases_of(plan):
         part = SimpleNamespace(
             distance_m=plan.distance_m[phase], speed_mps=plan.speed_mps[phase], time_s=plan.time_s[phase],

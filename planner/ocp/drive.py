@@ -523,6 +523,11 @@ def stale_mesh(ctx: RaceContext, solution: Solution) -> str | None:
     return None
 
 
+#: A race whose first mesh finds no plan is tried again on half the step while that step
+#: is at least this [m].
+FINER_RETRY_MIN_STEP_M = 200.0
+
+
 #: Cruise speeds, as shares of the fastest cruise's, whose cautious orderings of events
 #: are tried when no plan keeps the fastest cruise's (:func:`cautious_orderings`) [-].
 CAUTIOUS_CRUISE_SHARES = (1.0, 0.85, 0.7, 0.55, 0.4)
@@ -808,7 +813,17 @@ def _solve_with(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
     if best is None:
         if first.tentative is not None:
             raise first.tentative
-        raise SolverFailure(f"the optimiser found no plan ({'; '.join(run.attempts)}); check the car's limits.")
+        found_none = f"the optimiser found no plan ({'; '.join(run.attempts)})"
+        if options.refine and first.phases is None and ctx.step_m >= 2.0 * FINER_RETRY_MIN_STEP_M:
+            # a first mesh too coarse for the terrain (hills two steps long) can leave IPOPT
+            # no feasible point it can find: the same race on half the step
+            try:
+                plan = _solve_with(replace(ctx, step_m=0.5 * ctx.step_m), options, transcription, cruise)
+            except SolverFailure as finer:
+                raise SolverFailure(f"{found_none}; on half the step {0.5 * ctx.step_m:.0f} m: {finer}") from None
+            plan.summary_extra.setdefault("coarser_first_meshes", []).insert(0, {"step_m": ctx.step_m, "attempts": list(run.attempts)})
+            return plan
+        raise SolverFailure(f"{found_none}; check the car's limits.")
     solution, plans, check, rounds, reserve_j, meshes, largest = refine(ctx, options, transcription, best, first, run)
     try:
         checks.refuse_broken_limits(ctx.model.car, plans, check, ctx.min_energy_j, accuracy=options.refine)
