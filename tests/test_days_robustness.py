@@ -237,3 +237,21 @@ def test_a_race_whose_first_mesh_finds_no_plan_plans_on_half_the_step():
     steps = [c["step_m"] for c in coarser]
     assert steps[0] == pytest.approx(case.step_m) and np.allclose(np.diff(steps), -0.5 * np.asarray(steps[:-1]))
     assert_driven_forward_in_days(plan, scenario, route)
+
+
+def test_a_movable_phases_node_keeps_the_lowest_limit_within_its_reach():
+    """By hand: limits 80 km/h to 1,000 m and 50 km/h after it.  A node 50 m short of the
+    change, free to move 75 m with its day's end, keeps 50 km/h; one 200 m short with a
+    reach of 100 m keeps 80; the nodes' own limits are unchanged without a reach.
+    Catches the limits of a movable phase laid at its guessed nodes only (corpus case
+    323: a node carried 41 m across a drop from 77 to 50 km/h planned 27 km/h above the
+    limit, refused after 15 meshes)."""
+    from planner.api import SolveOptions, race_context
+
+    s = np.arange(0.0, 2001.0, 100.0)
+    route = Route.from_arrays(s, np.zeros_like(s), speed_limit_kph=np.where(s < 1000.0, 80.0, 50.0), name="limit drop")
+    scenario = scenario_from_dict(with_required_keys({"route": {"builtin": "flat_track"}, "race": {"max_speed_kph": 120.0}}))
+    ctx = race_context(scenario, route, SolveOptions(), 86400.0)
+    nodes = np.array([800.0, 950.0, 1100.0])
+    assert np.allclose(ctx.speed_limits(nodes) * 3.6, [80.0, 80.0, 50.0])
+    assert np.allclose(ctx.speed_limits(nodes, np.array([100.0, 75.0, 75.0])) * 3.6, [80.0, 50.0, 50.0])

@@ -29,6 +29,10 @@ from .transcriptions import PhaseBounds, PhaseEnds, PhaseRoute, Transcription, p
 #: times the route length (about the race's traction energy), relative to the scaled
 #: arrival time [-]: small enough that burning the surplus never pays.
 SPILL_PRICE = 1e-4
+#: A movable phase's node keeps the lowest speed limit within this share of its longer
+#: interval [-] (corpus case 323: a node moved 41 m of its 177 m across a drop from 77 to
+#: 50 km/h).
+MOVABLE_LIMIT_REACH_SHARE = 0.5
 #: Scale of the day-end distance variables [m].
 POSITION_SCALE_M = 1.0e4
 
@@ -90,8 +94,7 @@ def ramp_lengths_m(ctx: RaceContext) -> tuple[float, float]:
     return 2.0 * launch + 10.0, 2.0 * stop + 10.0
 
 
-def _speed_bounds(ctx, transcription, index, count, nodes_m, boundary, ramps):
-    limit = ctx.speed_limits(nodes_m)
+def _speed_bounds(ctx, transcription, index, count, nodes_m, limit, boundary, ramps):
     low = np.minimum(np.full(limit.size, CREEP_SPEED), limit)
     high = limit.copy()
     # the least speed holds everywhere but the ramps out of a start and into a stop
@@ -147,7 +150,11 @@ def _phase_bounds(
     nodes_m = guess.nodes_m
     n = nodes_m.size
     boundary = phase_boundary(ctx, index, count, 0.0, ctx.initial_energy_j)
-    speed_low, speed_high = _speed_bounds(ctx, transcription, index, count, nodes_m, boundary, ramps)
+    # a movable phase's nodes move with its day's end: each keeps the lowest limit within
+    # half its longer interval, so that a move across a limit change stays within the limit
+    reach = MOVABLE_LIMIT_REACH_SHARE * np.maximum(np.diff(nodes_m, prepend=nodes_m[0]), np.diff(nodes_m, append=nodes_m[-1]))
+    limit = ctx.speed_limits(nodes_m, reach if phase.movable else None)
+    speed_low, speed_high = _speed_bounds(ctx, transcription, index, count, nodes_m, limit, boundary, ramps)
     floor = ctx.min_energy_j + reserve_j
     energy_low, energy_high = np.full(n, floor), np.full(n, ctx.max_energy_j)
     if index == 0:
@@ -171,7 +178,6 @@ def _phase_bounds(
         time_low[-1] = close - ctx.stops[phase.end.stop].duration_s
     elif phase.end.kind == "stop" and math.isfinite(close):
         time_high[-1] = close - ctx.stops[phase.end.stop].duration_s
-    limit = ctx.speed_limits(nodes_m)
     return PhaseBounds(
         speed_low, speed_high, limit, energy_low, energy_high, time_low, time_high, floor, ceiling, offset, time_scale_s, zone,
         launch_ceiling=ctx.has_events,

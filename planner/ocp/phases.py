@@ -555,9 +555,19 @@ class RaceContext:
             self._splines = RouteSplines(self.route, with_heading=not self.model.calm)
         return self._splines
 
-    def speed_limits(self, nodes_m) -> np.ndarray:
-        """Speed bound at nodes [m s^-1] (:func:`planner.problem.node_speed_limits`)."""
-        return node_speed_limits(self.route, nodes_m, self.scenario.race.max_speed_kph)
+    def speed_limits(self, nodes_m, reach_m=None) -> np.ndarray:
+        """Speed bound at nodes [m s^-1] (:func:`planner.problem.node_speed_limits`); with
+        ``reach_m`` [m] (one per node), the lowest bound within that distance either side."""
+        limits = node_speed_limits(self.route, nodes_m, self.scenario.race.max_speed_kph)
+        if reach_m is None:
+            return limits
+        nodes_m = np.asarray(nodes_m, dtype=float)
+        for change in self.route.speed_limit_changes():
+            near = np.abs(nodes_m - change) <= reach_m
+            if near.any():
+                at = node_speed_limits(self.route, [change], self.scenario.race.max_speed_kph)[0]
+                limits[near] = np.minimum(limits[near], at)
+        return limits
 
     def stretch(self, nodes_m) -> Stretch:
         """The route sampled at numeric nodes: grades, exact interval grades, limits, heading."""
