@@ -152,12 +152,14 @@ def test_a_full_battery_launched_in_strong_sun_keeps_its_books():
 # Gravity where a day's end moves the nodes
 # --------------------------------------------------------------------------------------
 def test_a_movable_phase_climbs_the_route_the_check_drives():
-    """Catches the movable phases' gravity taken from the elevation B-spline alone: it
-    rounds every grade change of the route (here up to 1.9 m off the route's polyline
-    between 400 m points), so a plan that coasts through them is charged nothing where
-    the route climbs more and drives where it climbs less, an energy error no refinement
-    removes (the corpus's 133 Wh race in days on hills stayed 0.9 % off).  At the guessed
-    nodes the interval grades must be the route's own."""
+    """Catches the movable phases' gravity taken from an elevation B-spline: it rounds
+    every grade change of the route (here up to 1.9 m off the route's polyline between
+    400 m points), so a plan that coasts through them is charged nothing where the route
+    climbs more and drives where it climbs less, an energy error no refinement removes
+    (the corpus's 133 Wh race in days on hills stayed 0.9 % off with the spline alone,
+    and case 44 0.14-0.26 % with the guess's nodes moved by the spline's change).  At the
+    guessed nodes the interval grades must be the route's own, and moved, the route's
+    own wherever the nodes stay on their segments."""
     import casadi as ca
 
     from planner import physics
@@ -169,8 +171,6 @@ def test_a_movable_phase_climbs_the_route_the_check_drives():
     nodes = np.linspace(130.0, 7870.0, 120)
     row = ca.DM(nodes).T
     own = physics.climb_angle(route.mean_grade_between(nodes[:-1], nodes[1:]))
-    spline_only = np.asarray(splines.interval_grade_rad(row), dtype=float).ravel()
-    assert np.max(np.abs(spline_only - own)) > 1e-3, "the spline alone rounds the route's grade changes"
     laid = np.asarray(splines.interval_grade_rad(row, nodes), dtype=float).ravel()
     assert np.max(np.abs(laid - own)) < 1e-9
     # moved by some metres (a day's end the solve shifts), the grades stay the route's own

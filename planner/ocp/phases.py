@@ -217,12 +217,10 @@ def stops_of(scenario, route) -> list[StopSpec]:
 
 # ---- the route as smooth functions of distance ---------------------------------------
 class RouteSplines:
-    """Elevation (and heading) as cubic B-splines of distance, for symbolic node distances.
+    """The route for symbolic node distances: interval grades from the route's own
+    polyline, and the heading as cubic B-splines of distance.
 
-    The elevation spline passes through every point of the route (held level one step
-    beyond each end); an interval's mean road angle from its elevation change makes the
-    work against gravity exact over the interval wherever its ends are.  The heading
-    (needed only with wind) is splined through its sine and cosine on a
+    The heading (needed only with wind) is splined through its sine and cosine on a
     ``ROUTE_SPLINE_STEP_M`` grid.  Numeric nodes use the route itself.
 
     Parameters
@@ -234,12 +232,7 @@ class RouteSplines:
 
     def __init__(self, route, with_heading: bool, step_m: float = ROUTE_SPLINE_STEP_M):
         length = route.length_m
-        distance = np.asarray(route.distance_m, dtype=float)
-        spacing = float(np.min(np.diff(distance)))
-        grid = np.concatenate([[-2.0 * spacing, -spacing], distance, [length + spacing, length + 2.0 * spacing]])
-        elevation = np.concatenate([np.full(2, route.elevation_m[0]), route.elevation_m, np.full(2, route.elevation_m[-1])])
         self.route = route
-        self._elevation = ca.interpolant("route_elevation_m", "bspline", [grid], elevation)
         self._east = self._north = None
         if with_heading:
             count = max(4, int(math.ceil(length / step_m)))
@@ -249,26 +242,25 @@ class RouteSplines:
             self._east = ca.interpolant("route_heading_east", "bspline", [coarse], np.sin(radians))
             self._north = ca.interpolant("route_heading_north", "bspline", [coarse], np.cos(radians))
 
-    def interval_grade_rad(self, distance, guess_m=None):
+    def interval_grade_rad(self, distance, guess_m):
         """Mean road angle [rad] of each interval between consecutive node distances [m] (a row).
 
-        ``guess_m``: the nodes' guessed distances [m]; the elevation is then the route's
-        own there (linear between its points, as the check drives it), moved along the
-        route's segment there: exact while a node stays on that segment.  The spline
-        alone rounds the route's grade changes: a plan that coasts through them is
-        charged nothing where the route climbs more than the spline, and credited where
-        it climbs less, an energy error that no refinement removes; moved by the
-        spline's change, a day's end that moved a few segments left its nodes' grade
-        changes off by the spline's rounding (:func:`planner.ocp.drive.settled`).
+        ``guess_m``: the nodes' guessed distances [m].  The elevation is the route's own
+        there (linear between its points, as the check drives it), moved along the
+        route's segment there: exact while a node stays on that segment, and so an
+        interval's work against gravity is exact wherever its ends are on their
+        segments.  (An elevation B-spline rounds the route's grade changes: a plan that
+        coasts through them is charged nothing where the route climbs more than the
+        spline, and credited where it climbs less, an energy error that no refinement
+        removes; moved by the spline's change, a day's end that moved a few segments
+        left its nodes' grade changes off by the spline's rounding.)  Nodes that moved
+        off their segments are laid again where they are (:func:`planner.ocp.drive.settled`).
         """
-        if guess_m is None:
-            elevation = self._apply(self._elevation, distance)
-        else:
-            # exact while a node stays on its guess's segment of the route's polyline
-            guess = np.asarray(guess_m, dtype=float)
-            at_guess = np.asarray(self.route.elevation_at(guess), dtype=float)
-            slope = self.route.segment_grade_at(guess)
-            elevation = ca.DM(at_guess).T + ca.DM(slope).T * (distance - ca.DM(guess).T)
+        # exact while a node stays on its guess's segment of the route's polyline
+        guess = np.asarray(guess_m, dtype=float)
+        at_guess = np.asarray(self.route.elevation_at(guess), dtype=float)
+        slope = self.route.segment_grade_at(guess)
+        elevation = ca.DM(at_guess).T + ca.DM(slope).T * (distance - ca.DM(guess).T)
         rise, run = elevation[:, 1:] - elevation[:, :-1], distance[:, 1:] - distance[:, :-1]
         # IPOPT's trial points may squeeze an interval under its rise (the guess's elevation
         # correction stays with the node): arcsin of more than 1 is NaN, which ends the solve
