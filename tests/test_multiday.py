@@ -12,6 +12,7 @@ import csv
 import datetime as dt
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -441,14 +442,18 @@ def test_the_least_speed_holds_on_a_multiday_plan_away_from_starts_and_stops(hil
 def test_ctrl_c_during_a_multiday_solve_stops_at_once_and_writes_nothing(tmp_path):
     # The first solver reported an interrupt inside IPOPT as a failed solve ("nonipopt
     # exception thrown") and a one-stretch solve went on to its next start for a minute.
+    # Sent to the process group, as a terminal's Ctrl-C is: on a machine whose cache holds
+    # no compiled functions yet (a clean CI machine) the planner may be compiling, through
+    # a shell that CasADi waits for with SIGINT ignored; the signal sent to the planner
+    # alone was lost there and the solve ran to its end.
     out = tmp_path / "out"
     process = subprocess.Popen(
         [sys.executable, "-m", "planner", "solve", str(FLAT_TRACK.parent / "wsc.toml"), "--out", str(out), "--quiet", "--no-plot"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )
-    time.sleep(6.0)  # past the sun's tables and the cruise: inside the guesses or IPOPT
+    time.sleep(6.0)  # past the sun's tables and the cruise: compiling, in the guesses or IPOPT
     sent = time.monotonic()
-    process.send_signal(signal.SIGINT)
+    os.killpg(process.pid, signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
     waited = time.monotonic() - sent
     assert process.returncode == 1

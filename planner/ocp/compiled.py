@@ -58,6 +58,8 @@ MODE_VARIABLE = "SOLAR_PLANNER_COMPILED"
 OFF, ALWAYS = ("0", "false", "no", "off"), ("1", "true", "yes", "on", "always")
 #: Calls per NLP evaluation from which a function is compiled by default [-].
 MIN_USES = 1000
+#: Environment variable naming the file the compiling script leaves when Ctrl-C stops it.
+INTERRUPT_VARIABLE = "SOLAR_PLANNER_INTERRUPTED"
 #: Environment variable naming the C compiler.
 COMPILER_VARIABLE = "SOLAR_PLANNER_CC"
 #: Compilers tried, in order, when none is named.
@@ -74,6 +76,9 @@ MIN_CASADI = (3, 8)
 SCRIPT = r"""#!/bin/sh
 set -e
 cache=$1; compile=$2; source=$3; object=$4
+# CasADi runs this through system(), which ignores Ctrl-C in the planner until it returns:
+# a Ctrl-C that reaches this script is left in a file for the planner to read
+trap 'if [ -n "$SOLAR_PLANNER_INTERRUPTED" ]; then : > "$SOLAR_PLANNER_INTERRUPTED"; fi; exit 130' INT
 set -- $(cksum < "$source")
 entry="$cache/$1-$2"
 if [ -f "$entry.so" ] && cmp -s "$source" "$entry.c"; then
@@ -219,6 +224,8 @@ def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
         return _interpreted(function, digest)
     made = _State.made.get(digest)
     if made is None:
+        pressed = Path(folder) / f"interrupted.{os.getpid()}"
+        os.environ[INTERRUPT_VARIABLE] = str(pressed)
         try:
             options, folder = _jit_options(str(folder), _compiler())
             symbols = function.mx_in() if function.is_a("MXFunction") else function.sx_in()
@@ -226,17 +233,30 @@ def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
                 function.name(), symbols, function.call(symbols), function.name_in(), function.name_out(), options
             )
         except (OSError, RuntimeError) as error:
+            if _interrupted(pressed):
+                raise KeyboardInterrupt from None
             if "Compilation failed" in str(error):
                 _State.failure = f"the C compiler failed (its messages: {folder / 'failure.log'})"
             else:
                 _State.failure = f"compiling failed ({type(error).__name__}: {str(error).splitlines()[0]})"
             _tell(_State.failure)
             return _interpreted(function, digest)
+        if _interrupted(pressed):
+            raise KeyboardInterrupt
         if len(_State.made) >= MEMORY:
             _State.made.pop(next(iter(_State.made)))
         _State.made[digest] = made
     _State.counts["compiled"] += 1
     return made
+
+
+def _interrupted(pressed: Path) -> bool:
+    """Whether the compiling script was stopped by Ctrl-C (it leaves ``pressed``), which
+    the planner itself could not hear while CasADi waited for the script."""
+    if not pressed.exists():
+        return False
+    pressed.unlink(missing_ok=True)
+    return True
 
 
 def is_compiled(function: ca.Function) -> bool:
