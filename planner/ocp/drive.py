@@ -647,33 +647,28 @@ def _plans(ctx, solution: Solution):
 
 
 #: A solve whose movable day ends moved more than this from where their phases' route data
-#: (grades, speed limits) was laid is solved again, laid at its own day ends [m] ...
+#: (grades, speed limits) was laid is solved once more, laid at its own day ends [m].
 SETTLE_M = 1.0
-#: ... at most this many times [-].
-MAX_SETTLES = 1
 
 
 def settled(ctx: RaceContext, solution: Solution, transcription, scales, run: _Run, reserve_j=0.0, limits=None) -> Solution:
-    """The solution solved again from itself, primal and dual, with its movable phases'
-    route data laid at its own day ends, until they stay within :data:`SETTLE_M` of where
-    they were laid; the last solve that converged.
+    """The solution, or where its day ends moved more than :data:`SETTLE_M` from where its
+    movable phases' route data was laid, that solution solved once more from itself,
+    primal and dual, laid at its own day ends (the solution itself should that fail).
 
     A movable phase's grades and speed limits are exact at the nodes it was laid on and
     first-order off them: a day's end that moved by a segment of the route misplaces its
     grade changes, an energy error that no refinement removes (corpus case 44 stayed
-    0.14-0.26 % off through seven rounds; laid again at its own day ends, 0.012 %).
+    0.14-0.26 % off through seven rounds; laid again at its own day ends, 0.012 %).  Once:
+    three settles in a row moved case 44's nights by 26, 26 and 14 m, not converging.
     """
-    for _ in range(MAX_SETTLES):
-        moved = [abs(at - solution.laid_nights.get(day, at)) for day, at in solution.nights.items()]
-        if max(moved, default=0.0) <= SETTLE_M:
-            break
-        warm = Start("the same mesh laid at its day ends", solution.speed_function(), shaped=False,
-                     values_at=SolvedValues(solution.nodes, solution.values), duals=solution.multipliers)
-        again = solve_mesh(ctx, solution.ordering, solution.phases, solution.nights, [warm], transcription, scales, run, reserve_j, limits)
-        if again is None:
-            break
-        solution = again
-    return solution
+    moved = [abs(at - solution.laid_nights.get(day, at)) for day, at in solution.nights.items()]
+    if max(moved, default=0.0) <= SETTLE_M:
+        return solution
+    warm = Start("the same mesh laid at its day ends", solution.speed_function(), shaped=False,
+                 values_at=SolvedValues(solution.nodes, solution.values), duals=solution.multipliers)
+    again = solve_mesh(ctx, solution.ordering, solution.phases, solution.nights, [warm], transcription, scales, run, reserve_j, limits)
+    return solution if again is None else again
 
 
 def refinement_stalls(errors, options: SolveOptions) -> bool:

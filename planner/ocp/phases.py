@@ -554,11 +554,10 @@ class RaceContext:
         if reach_m is None:
             return limits
         nodes_m = np.asarray(nodes_m, dtype=float)
-        for change in self.route.speed_limit_changes():
+        changes = self.route.speed_limit_changes()
+        for change, at in zip(changes, node_speed_limits(self.route, changes, self.scenario.race.max_speed_kph)):
             near = np.abs(nodes_m - change) <= reach_m
-            if near.any():
-                at = node_speed_limits(self.route, [change], self.scenario.race.max_speed_kph)[0]
-                limits[near] = np.minimum(limits[near], at)
+            limits[near] = np.minimum(limits[near], at)
         return limits
 
     def stretch(self, nodes_m) -> Stretch:
