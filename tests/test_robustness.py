@@ -237,6 +237,54 @@ def test_a_hopeless_battery_reports_the_energy_missing():
     assert caught.value.shortfall_wh >= least_wh - 5.0 - 1e-9
 
 
+def finish_speed_race(capacity_wh: float, final_speed_kph: float):
+    """A 6 km level road with a control stop at 3 km, a 600 W sun, a fixed finish speed."""
+    route = Route.from_arrays([0.0, 6_000.0], [20.0, 20.0])
+    scenario = make_scenario(
+        car={"mass_kg": 250.0, "effective_mass_ratio": 1.05, "drag_area_m2": 0.12, "mu1": 0.005, "mu2_s_per_m": 0.0,
+             "drive_efficiency": 0.9, "aux_power_w": 40.0, "max_drive_power_w": 5000.0},
+        battery={"capacity_wh": capacity_wh, "initial_soc": 1.0, "min_soc": 0.0, "final_soc": 0.0},
+        solar={"power_w": 600.0},
+        environment={"air_density_kg_m3": 1.2},
+        race={"initial_speed_kph": 0.0, "final_speed_kph": final_speed_kph, "max_speed_kph": 120.0,
+              "control_stops": [{"distance_km": 3.0, "minutes": 10, "name": "Check"}]},
+        route={"builtin": "flat_track", "step_m": 200},
+    )
+    return scenario, route
+
+
+def test_a_finish_speed_beyond_the_battery_and_the_sun_is_diagnosed_by_how_much():
+    # Out of the stop at rest, every km/h above the speed the sun alone holds on the level
+    # must come from the pack; 5 Wh cannot lift this car to 90 km/h.  By hand: that speed
+    # is the positive root of (rho C_D A / 2) v^3 + mu1 M g v = eta (P_sun - P_aux), and
+    # the pack must give M_e (v_f^2 - v^2) / (2 eta).  Catches a bound that forgets the
+    # efficiency, the effective mass, the aux load or the stop's rest.
+    scenario, route = finish_speed_race(5.0, 90.0)
+    with pytest.raises(InfeasibleError) as caught:
+        solve(scenario, route, SolveOptions(quiet=True))
+    message = str(caught.value)
+    assert_one_sentence(message)
+    assert "finish speed of 90 km/h" in message
+    car = scenario.car
+    roots = np.roots([0.5 * 1.2 * 0.12, 0.0, 0.005 * 250.0 * physics.STANDARD_GRAVITY, -0.9 * (600.0 - 40.0)])
+    held = float(max(r.real for r in roots if abs(r.imag) < 1e-9))
+    need_j = 0.5 * 1.05 * 250.0 * ((90.0 / 3.6) ** 2 - held**2) / car.drive_efficiency
+    assert caught.value.shortfall_wh == pytest.approx((need_j - 5.0 * J_PER_WH) / J_PER_WH, rel=1e-6)
+
+
+def test_a_finish_speed_the_pack_can_pay_for_is_not_refused():
+    # The same race with twice the pack the bound asks for plans, and its phases are what
+    # their forces give: the bound only refuses what no plan can do.
+    scenario, route = finish_speed_race(5.0, 90.0)
+    with pytest.raises(InfeasibleError) as caught:
+        solve(scenario, route, SolveOptions(quiet=True))
+    enough_wh = 2.0 * (5.0 + caught.value.shortfall_wh)
+    scenario, route = finish_speed_race(enough_wh, 90.0)
+    plan = solve(scenario, route, SolveOptions(quiet=True))
+    assert plan.speed_mps[-1] == pytest.approx(90.0 / 3.6, abs=1e-6)
+    assert_driven_forward_in_days(plan, scenario, route)
+
+
 def test_an_unclimbable_grade_is_infeasible_and_says_where():
     # a 30 % ramp for a 300 N motor: no energy would help, so no shortfall is claimed
     route = Route.from_arrays([0.0, 1000.0, 1100.0, 2000.0], [0.0, 0.0, 30.0, 30.0])

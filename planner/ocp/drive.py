@@ -39,6 +39,7 @@ from .guesses import (
     SolvedValues,
     Start,
     check_climbable,
+    check_finish_speed_reachable,
     cruise_guess,
     dp_guess,
     fastest_cruise,
@@ -342,6 +343,7 @@ def first_guess(ctx: RaceContext, options: SolveOptions, transcription, cruise=N
     :func:`fastest_cruise` where the caller has it already."""
     step = min(ctx.step_m, 200.0)
     check_climbable(ctx.model, ctx.stretch(np.linspace(0.0, ctx.length_m, max(3, int(ctx.length_m / step) + 1))), ctx.min_speed_mps)
+    check_finish_speed_reachable(ctx)
     laid = ctx.warm_layout.lay(ctx) if ctx.warm_layout is not None and ctx.warm_speed is not None else None
     if laid is not None:
         # a re-plan: the previous plan's ordering and mesh, from its own values

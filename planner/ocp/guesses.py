@@ -219,6 +219,80 @@ def check_climbable(model: VehicleModel, stretch, min_speed_mps: float = 0.0) ->
             )
 
 
+#: Irradiance no array on the ground receives, bounding a sun that is not constant [W m^-2]
+#: (the solar constant is 1,361 W m^-2; cloud edges raise the ground's for seconds to
+#: about 1.4 times the clear sky's).
+IRRADIANCE_BOUND_W_M2 = 2000.0
+
+
+def sun_balance_speed(model: VehicleModel, net_power_w: float, steepest_rad: float) -> float:
+    """The speed [m s^-1] above which drag and rolling on any grade up to ``steepest_rad``
+    [rad] take more at the wheel than ``net_power_w`` [W] (the sun less the aux load)
+    gives through the drive efficiency."""
+    wheel = model.drive_efficiency * net_power_w
+    if wheel <= 0.0:
+        return 0.0
+    # rolling is least on the steepest grade (cos), gravity is counted apart
+    loss = lambda v: float(model.air_and_rolling_force(np.array([v]), np.array([steepest_rad]))[0]) * v
+    low, high = 0.0, 1.0
+    while loss(high) < wheel and high < 1e4:
+        low, high = high, 2.0 * high
+    for _ in range(60):
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if loss(middle) < wheel else (low, middle)
+    return high
+
+
+def check_finish_speed_reachable(ctx: RaceContext) -> None:
+    """Raise InfeasibleError when no plan can reach a fixed finish speed.
+
+    A necessary condition, from the work-energy balance of eq. 2.18 after the last moment
+    ``t*`` the car goes no faster than ``v_sun`` (:func:`sun_balance_speed`, with the
+    sun's greatest power): from then on drag and rolling take more than the sun gives, so
+    the battery, at most full at ``t*`` and at its finish floor at the end, must supply
+    through the drive efficiency at least ``M_e (v_f^2 - v*^2) / 2 + M g (z_f - z*)``,
+    with ``v* <= max(v_sun, v_start)`` and ``z*`` at most the highest point after the
+    last rest (the last control stop, or the start).  Regeneration returns less than the
+    braking takes, so it cannot help.  Only for calm air and the constant efficiencies
+    (no ``[motor]``, array temperature or pack limits), where the bound is exact to state.
+    """
+    model = ctx.model
+    final = ctx.initial_speed_mps if ctx.final_speed == "initial" else ctx.final_speed
+    if not isinstance(final, float) or ctx.end_s is not None or not model.calm or model.has_losses:
+        return
+    route = ctx.route
+    length = ctx.length_m
+    final = min(final, float(ctx.speed_limits(np.array([length]))[0]))
+    solar = model.solar_model
+    sun = solar.power if isinstance(solar, ConstantSolar) else (
+        IRRADIANCE_BOUND_W_M2 * ctx.scenario.solar.array_area_m2 * ctx.scenario.solar.array_efficiency
+    )
+    sun *= float(model.numbers.get("sun_scale", 1.0))
+    points = np.append(route.distance_m[route.distance_m < length], length)
+    steepest = float(np.max(np.abs(physics.grade_angle(route.grade_at(points)))))
+    v_sun = sun_balance_speed(model, sun - model.aux_power_w, steepest)
+    rest_m = max((stop.distance_m for stop in ctx.stops), default=None)
+    start_speed = 0.0 if rest_m is not None else (ctx.initial_speed_mps or 0.0)
+    reference = max(v_sun, start_speed) if rest_m is None else v_sun
+    after = np.append(points[points >= (rest_m or 0.0)], rest_m or 0.0)
+    highest = float(np.max(route.elevation_at(after)))
+    wheel_need_j = 0.5 * model.effective_mass * (final**2 - reference**2) + (
+        ctx.scenario.car.mass_kg * physics.STANDARD_GRAVITY * (float(route.elevation_at(np.array([length]))[0]) - highest)
+    )
+    battery_j = ctx.max_energy_j - ctx.final_min_energy_j
+    missing_j = wheel_need_j / model.drive_efficiency - battery_j
+    if missing_j > 0.0:
+        where = "the last control stop" if rest_m is not None else "the start"
+        raise InfeasibleError(
+            f"the finish speed of {final * 3.6:.0f} km/h cannot be reached: above {reference * 3.6:.0f} km/h the car "
+            f"loses more to drag and rolling than the sun gives, and from {where} the battery's "
+            f"{battery_j / J_PER_WH:.1f} Wh give at most {battery_j * model.drive_efficiency / J_PER_WH:.1f} Wh at the "
+            f"wheels against the {wheel_need_j / J_PER_WH:.1f} Wh of speed and height the finish needs, "
+            f"{missing_j / J_PER_WH:.1f} Wh missing.",
+            shortfall_wh=missing_j / J_PER_WH,
+        )
+
+
 def typical_speed(stretch) -> float:
     """The speed the variables are scaled by [m s^-1]: 60 % of the median limit, 5-30 m/s."""
     return float(np.clip(np.median(np.minimum(stretch.speed_limit_mps, 40.0)) * 0.6, 5.0, 30.0))
