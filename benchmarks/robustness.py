@@ -7,7 +7,7 @@ Run by hand from the repository root::
         [--kind any|one-stretch|multi-day] [--drawn all|one-stretch|multi-day]
 
 The corpus holds races of one stretch and races in days (:func:`corpus_case`: about
-45 %, 225 of the first 500 cases of seed 1, drive in days, with random driving windows,
+45 %, 235 of the first 500 cases of seed 1, drive in days, with random driving windows,
 0 to 9 control stops, charging while parked on or off, both transcriptions and in a third
 of them ``battery.max_soc < 1``).  A one-stretch case N is the same race it was before
 races in days were added (their days are drawn from a stream of their own).
