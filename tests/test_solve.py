@@ -10,7 +10,8 @@ at the tolerance each test's plans measure.  The references:
    ODE (scipy ``solve_ivp``);
 3. speed-limit steps with energy to spare: an exact forward-backward pass in ``v^2``;
 4. energy-limited hills with regeneration: better than every constant speed that meets
-   the same budget, and regenerating on descents;
+   the same budget, and regenerating on descents; a road of bumps shorter than the step
+   against its resolved arrival (a known limit, strict xfail);
 5. mesh convergence of both transcriptions;
 6. a battery far too small: InfeasibleError with the energy missing;
 7. the dynamic-programming global optimum (:mod:`planner.dp`) on the same mesh, the NLP
@@ -366,6 +367,53 @@ def test_builtin_hilly_road_plan_holds_on_the_route_grade():
     scenario = load_scenario(ROUTES_DIR / "hilly_road.toml")
     route = load_route_for(scenario)
     plan = solve(scenario, route, SolveOptions(quiet=True, global_guess=False))
+    assert_consistent(plan, scenario, route)
+
+
+def bumpy_road_race():
+    """20 km of a 30 m hill with 5 m bumps every 300 m (points every 25 m), no regeneration."""
+    route = sine_hills(20_000.0, 25.0, [(30.0, 20_000.0, 0.0), (5.0, 300.0, 0.0)])
+    scenario = make_scenario(
+        car={"regen_efficiency": 0.0, "aux_power_w": 20.0},
+        battery={"capacity_wh": 300.0, "initial_soc": 1.0, "final_soc": 0.0},
+        solar={"model": "constant", "power_w": 800.0},
+        race={"initial_speed_kph": 60.0, "final_speed_kph": "free", "max_speed_kph": 130.0},
+    )
+    return scenario, route
+
+
+def bumpy_road_reference_s() -> float:
+    """The bumpy road's arrival on a mesh of 12.5 m, every bump resolved [s]."""
+    scenario, route = bumpy_road_race()
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=12.5, refine=False, global_guess=False))
+    assert_consistent(plan, scenario, route)
+    return plan.total_time_s
+
+
+def test_bumpy_road_reference_converges():
+    """The reference of the next test is converged: 25 m and 12.5 m agree within 1e-4
+    (measured 1.3e-5), and both pass the forward check.  Catches a reference that still
+    moves with the mesh, which would make the comparison below meaningless."""
+    scenario, route = bumpy_road_race()
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=25.0, refine=False, global_guess=False))
+    assert_consistent(plan, scenario, route)
+    reference = bumpy_road_reference_s()
+    assert abs(plan.total_time_s - reference) <= 1e-4 * reference
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "known limit: the check holds one force per interval and lets the kinetic energy absorb "
+    "bumps shorter than the interval at no cost, so a 1 km mesh refined to about 800 nodes "
+    "passes it 0.19 % early (measured 721.37 s against 722.73 s; the forward check finds "
+    "0.15 % of the wheel work missing). NOTES, 'Speed: the ASC 2026 route in one stretch'."))
+def test_plan_coarser_than_the_bumps_arrives_as_the_resolved_one():
+    """Solved at 1 km steps with refinement, the bumpy road arrives within 0.1 % of the
+    resolved reference and passes the forward check."""
+    scenario, route = bumpy_road_race()
+    plan = solve(scenario, route, SolveOptions(quiet=True, step_m=1000.0, global_guess=False))
+    reference = bumpy_road_reference_s()
+    assert abs(plan.total_time_s - reference) <= 1e-3 * reference, (
+        f"arrival {plan.total_time_s:.2f} s against the resolved {reference:.2f} s")
     assert_consistent(plan, scenario, route)
 
 
