@@ -2,8 +2,8 @@
 
 Run by hand from the repository root::
 
-    python benchmarks/bench_ipopt_options.py             # the hilly road and the WSC survey
-    python benchmarks/bench_ipopt_options.py --repeats 3
+    python benchmarks/bench_ipopt_options.py             # the hilly road, the WSC survey, the WSC in days
+    python benchmarks/bench_ipopt_options.py --repeats 3 --races "hilly road"
 
 Each variant changes some of the planner's IPOPT options (``planner.ocp.program.ipopt_options``)
 for the whole solve, refinement rounds included; the variants are run in turn, ``--repeats``
@@ -28,7 +28,9 @@ from planner.route import load_route  # noqa: E402
 
 #: The variants: a name and the IPOPT options it sets over the planner's.
 VARIANTS = {
-    "planner's options (adaptive barrier)": {},
+    "planner's options (adaptive barrier, never the monotone mode)": {},
+    "adaptive barrier, IPOPT's default globalization (monotone fallback)": {"ipopt.adaptive_mu_globalization": "obj-constr-filter"},
+    "adaptive barrier, KKT-error globalization": {"ipopt.adaptive_mu_globalization": "kkt-error"},
     "monotone barrier": {"ipopt.mu_strategy": "monotone"},
     "adaptive barrier, probing oracle": {"ipopt.mu_oracle": "probing"},
     "no MUMPS scaling or permutation": {"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0},
@@ -44,6 +46,11 @@ def races(root: Path) -> dict:
 
     if bench_wsc_survey.SURVEY.is_file():
         out["WSC survey, 1 km"] = (bench_wsc_survey.survey_scenario(1000.0), load_route(bench_wsc_survey.SURVEY), {"step_m": 1000.0})
+    wsc = root / "routes" / "wsc.toml"
+    try:
+        out["WSC in days (routes/wsc.toml)"] = (planner.load_scenario(wsc), None, {})
+    except planner.PlannerError:
+        pass  # its survey is not beside the project
     return out
 
 
@@ -69,9 +76,12 @@ def main(argv=None) -> int:
     """Run every variant on every race and print one table per race."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=2, help="runs of each variant, the best kept")
+    parser.add_argument("--races", nargs="*", help="only these races, by name")
     args = parser.parse_args(argv)
     root = Path(__file__).resolve().parents[1]
     for race, (scenario, route, options) in races(root).items():
+        if args.races and race not in args.races:
+            continue
         best = {}
         for _ in range(args.repeats):
             for name, overrides in VARIANTS.items():

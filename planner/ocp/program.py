@@ -9,6 +9,13 @@ IPOPT options (and why):
 ``mu_strategy = adaptive``
     the barrier parameter follows the progress; from a near-optimal first guess it
     needs markedly fewer iterations than the monotone default.
+``adaptive_mu_globalization = never-monotone-mode``
+    the adaptive barrier keeps choosing its own parameter instead of falling back to a
+    monotone phase when its filter rejects progress.  On the WSC in days the fallback
+    held the barrier at 6e-4 for some 50 iterations while the arrival went the wrong way:
+    154 iterations (15.3 s) against 67 (6.9 s) without it, the same plan to 5e-14; the
+    hilly road and the WSC survey take the same iterations either way
+    (``benchmarks/bench_ipopt_options.py``).
 ``tol = 1e-8`` and ``acceptable_tol = 1e-6``
     the arrival time is the objective, scaled to ~1: 1e-8 is far below the mesh error.
 ``nlp_scaling_method = none``
@@ -135,6 +142,7 @@ def ipopt_options(quiet: bool, max_iterations: int, tolerance: float, max_wall_t
     """
     options = {
         "ipopt.mu_strategy": "adaptive",
+        "ipopt.adaptive_mu_globalization": "never-monotone-mode",
         "ipopt.tol": tolerance,
         "ipopt.acceptable_tol": 1e-6,
         # complementarity to the same tolerance: active speed limits are then met to ~1e-7
