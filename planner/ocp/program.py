@@ -12,7 +12,7 @@ IPOPT options (and why):
 ``adaptive_mu_globalization = never-monotone-mode``
     the adaptive barrier keeps choosing its own parameter instead of falling back to a
     monotone phase when its filter rejects progress.  On the WSC in days the fallback
-    held the barrier at 6e-4 for some 50 iterations while the arrival went the wrong way:
+    held the barrier at 6e-4 for some 40 iterations while the arrival went the wrong way:
     154 iterations (15.3 s) against 67 (6.9 s) without it, the same plan to 5e-14; the
     hilly road and the WSC survey take the same iterations either way
     (``benchmarks/bench_ipopt_options.py``).
