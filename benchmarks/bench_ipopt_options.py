@@ -46,11 +46,7 @@ def races(root: Path) -> dict:
 
     if bench_wsc_survey.SURVEY.is_file():
         out["WSC survey, 1 km"] = (bench_wsc_survey.survey_scenario(1000.0), load_route(bench_wsc_survey.SURVEY), {"step_m": 1000.0})
-    wsc = root / "routes" / "wsc.toml"
-    try:
-        out["WSC in days (routes/wsc.toml)"] = (planner.load_scenario(wsc), None, {})
-    except planner.PlannerError:
-        pass  # its survey is not beside the project
+    out["WSC in days (routes/wsc.toml)"] = (planner.load_scenario(root / "routes" / "wsc.toml"), None, {})
     return out
 
 

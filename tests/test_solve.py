@@ -382,22 +382,25 @@ def bumpy_road_race():
     return scenario, route
 
 
+@pytest.fixture(scope="module")
 def bumpy_road_reference_s() -> float:
-    """The bumpy road's arrival on a mesh of 12.5 m, every bump resolved [s]."""
+    """The bumpy road's arrival on a mesh of 12.5 m, every bump resolved [s] (solved once
+    per module; a fixture, so that its own check failing is an error, never an expected
+    failure of the test below)."""
     scenario, route = bumpy_road_race()
     plan = solve(scenario, route, SolveOptions(quiet=True, step_m=12.5, refine=False, global_guess=False))
     assert_consistent(plan, scenario, route)
     return plan.total_time_s
 
 
-def test_bumpy_road_reference_converges():
+def test_bumpy_road_reference_converges(bumpy_road_reference_s):
     """The reference of the next test is converged: 25 m and 12.5 m agree within 1e-4
     (measured 1.3e-5), and both pass the forward check.  Catches a reference that still
     moves with the mesh, which would make the comparison below meaningless."""
     scenario, route = bumpy_road_race()
     plan = solve(scenario, route, SolveOptions(quiet=True, step_m=25.0, refine=False, global_guess=False))
     assert_consistent(plan, scenario, route)
-    reference = bumpy_road_reference_s()
+    reference = bumpy_road_reference_s
     assert abs(plan.total_time_s - reference) <= 1e-4 * reference
 
 
@@ -406,12 +409,12 @@ def test_bumpy_road_reference_converges():
     "bumps shorter than the interval at no cost, so a 1 km mesh refined to about 800 nodes "
     "passes it 0.19 % early (measured 721.37 s against 722.73 s; the forward check finds "
     "0.15 % of the wheel work missing). NOTES, 'Speed: the ASC 2026 route in one stretch'."))
-def test_plan_coarser_than_the_bumps_arrives_as_the_resolved_one():
+def test_plan_coarser_than_the_bumps_arrives_as_the_resolved_one(bumpy_road_reference_s):
     """Solved at 1 km steps with refinement, the bumpy road arrives within 0.1 % of the
     resolved reference and passes the forward check."""
     scenario, route = bumpy_road_race()
     plan = solve(scenario, route, SolveOptions(quiet=True, step_m=1000.0, global_guess=False))
-    reference = bumpy_road_reference_s()
+    reference = bumpy_road_reference_s
     assert abs(plan.total_time_s - reference) <= 1e-3 * reference, (
         f"arrival {plan.total_time_s:.2f} s against the resolved {reference:.2f} s")
     assert_consistent(plan, scenario, route)
