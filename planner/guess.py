@@ -43,11 +43,14 @@ def speed_envelope(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     mass = model.effective_mass
     brakes = model.full_braking_force
     load = _road_load_table(model, stretch, float(np.max(v)))
+    # where the load outgrows the motor, the car slows towards the speed the motor holds
+    # on that grade, never below it, however long the interval
+    held = sustainable_speeds(model, stretch, float(np.max(v))).tolist()
     # the passes are sequential: Python floats and lists are several times faster here
     v, ds = v.tolist(), ds.tolist()
     for k in range(len(ds)):
         reachable = v[k] ** 2 + 2.0 * ds[k] * (model.full_drive_force(v[k]) - load(k, v[k])) / mass
-        v[k + 1] = min(v[k + 1], math.sqrt(max(reachable, CREEP_SPEED**2)))
+        v[k + 1] = min(v[k + 1], max(math.sqrt(max(reachable, CREEP_SPEED**2)), min(v[k], held[k])))
     first_free = 0 if boundary.initial_speed_mps is None else 1
     for k in range(len(ds) - 1, first_free - 1, -1):
         stoppable = v[k + 1] ** 2 + 2.0 * ds[k] * (brakes + load(k + 1, v[k + 1])) / mass
@@ -73,6 +76,25 @@ def _road_load_table(model: VehicleModel, stretch: Stretch, top_speed_mps: float
         return row[i] + (x - i) * (row[i + 1] - row[i])
 
     return load
+
+
+def sustainable_speeds(model: VehicleModel, stretch: Stretch, top_speed_mps: float, count: int = 64) -> np.ndarray:
+    """At each node, the highest speed up to which full drive force and power meet the
+    road load on the node's grade (``top_speed_mps`` where they always do, 0 where they
+    never do) [m s^-1]; between ``count`` speeds the crossing is interpolated."""
+    top = max(top_speed_mps, 1.0)
+    grid = np.linspace(0.0, top, count)
+    net = model.full_drive_force(grid)[None, :] - np.asarray(
+        model.resisting_force(grid[None, :], stretch.grade_rad[:, None], stretch.distance_m[:, None]), dtype=float
+    )
+    short = net < 0.0
+    first = np.where(short.any(axis=1), np.argmax(short, axis=1), count)
+    speeds = np.full(first.size, top)
+    rows = np.flatnonzero((first > 0) & (first < count))
+    below, above = net[rows, first[rows] - 1], net[rows, first[rows]]
+    speeds[rows] = grid[first[rows] - 1] + (grid[1] - grid[0]) * below / (below - above)
+    speeds[first == 0] = 0.0
+    return speeds
 
 
 def _fixed_finish_speed(boundary: Boundary):

@@ -562,15 +562,19 @@ def test_a_cruise_cannot_bank_sun_above_a_full_battery():
     assert caught.value.shortfall_wh > 0.0
 
 
-def test_a_refined_mesh_that_fails_from_the_previous_plan_is_tried_from_the_first_guesses():
+def test_a_refined_mesh_that_fails_from_the_previous_plan_is_tried_from_other_starts():
     # Benchmark case 348: power-limited climbs at 1.6 km steps; the first refined mesh
-    # (112 nodes) is infeasible for IPOPT from the previous plan's pulses, which left the
-    # coarse plan 1 % off in time.  From the dynamic-programming guess it solves, and the
+    # (112 nodes) is infeasible for IPOPT from the previous plan's values and multipliers,
+    # which left the coarse plan 1 % off in time.  From another start on the same mesh
+    # (the previous plan's speeds alone, or the first guesses) it solves, and the
     # refinement goes on to a plan within the tolerance.
     scenario, route = benchmark_case(348)
     plan = solve(scenario, route, SolveOptions(quiet=True))
-    assert any("dynamic programming start" in attempt and "optimal" in attempt
-               for attempt in plan.summary()["attempts"][2:])
+    attempts = plan.summary()["attempts"]
+    failed = [a.split(" start, ")[1].split(":")[0] for a in attempts[1:] if a.startswith("previous mesh start") and "cannot all be met" in a]
+    assert failed, attempts
+    recovered = [a for a in attempts if not a.startswith("previous mesh start") and f"start, {failed[0]}:" in a and "optimal" in a]
+    assert recovered, attempts
     assert_consistent_or_known(
         plan, scenario, route,
         'power-limited climbs: the held forces arrive 0.11 % late',

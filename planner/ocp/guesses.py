@@ -22,7 +22,7 @@ from ..dp import dp_minimum_time
 from ..errors import InfeasibleError
 from ..guess import boundary_ramps, limited_profile, speed_envelope
 from ..plan import J_PER_WH
-from ..problem import CREEP_SPEED, KPH, VehicleModel
+from ..problem import CREEP_SPEED, KPH, Boundary, VehicleModel
 from ..resimulate import resimulate
 from ..solar import ConstantSolar
 from .phases import DEADLINE, MIN_PHASE_M, Event, RaceContext, link_charge, link_time, phase_boundary, phase_holding, position
@@ -426,7 +426,12 @@ class _CruiseTrack:
         points = [np.linspace(0.0, ctx.length_m, cells + 1), [s.distance_m for s in ctx.stops], route.speed_limit_changes()]
         grid = np.unique(np.concatenate([np.asarray(p, dtype=float) for p in points]))
         middle = 0.5 * (grid[1:] + grid[:-1])
-        speed = np.maximum(np.minimum(cruise_mps, ctx.speed_limits(middle)), CREEP_SPEED)
+        # what the motor holds on the climbs too, as the phases' guesses will drive it: a
+        # cruise faster than that reaches its stops and day ends sooner than any guess
+        free = Boundary(None, None, 0.0, ctx.initial_energy_j, ctx.min_energy_j, ctx.max_energy_j, ctx.min_energy_j)
+        climbing = speed_envelope(model, ctx.stretch(grid), free)
+        held = np.minimum(np.minimum(climbing[1:], climbing[:-1]), ctx.speed_limits(middle))
+        speed = np.maximum(np.minimum(cruise_mps, held), CREEP_SPEED)
         grade = physics.climb_angle(route.mean_grade_between(grid[:-1], grid[1:]))
         ds = np.diff(grid)
         # the wind as the car meets it: its heading, and the cruise's clock without stops
