@@ -23,6 +23,7 @@ from helpers import make_scenario
 from planner.guess import speed_envelope, sustainable_speeds
 from planner.physics import STANDARD_GRAVITY
 from planner.problem import Boundary, Stretch, VehicleModel
+from planner.route import Route
 from planner.solar import ConstantSolar
 
 CAR = {"mass_kg": 300.0, "drag_area_m2": 0.15, "mu1": 0.005, "mu2_s_per_m": 0.0, "drive_efficiency": 0.95,
@@ -81,3 +82,59 @@ def test_a_long_interval_above_the_held_speed_slows_to_it_not_to_a_crawl(grade_r
 def test_a_limit_the_car_can_hold_is_kept():
     model, stretch = model_and_stretch([0.0, 20_000.0, 40_000.0], 0.0, 15.0)
     assert speed_envelope(model, stretch, FREE) == pytest.approx([15.0, 15.0, 15.0])
+
+
+# ---- the cruise of a race in days sees the hills its mesh step hides --------------------
+HILL_AMPLITUDE_M, HILL_WAVELENGTH_M, HILLY_LENGTH_M = 4.0, 600.0, 20_000.0
+HILLY_CAR = {"mass_kg": 300.0, "drag_area_m2": 0.12, "mu1": 0.005, "mu2_s_per_m": 0.0, "drive_efficiency": 0.9,
+             "max_drive_power_w": 5000.0, "regen_efficiency": 0.0}
+HILLY_SUN_W = 200.0
+
+
+def short_hills_race():
+    """20 km of 4 m hills every 600 m (grades to 4 %, each descent braked: no
+    regeneration), a control stop half-way, a 2 km mesh step; 200 Wh from full to empty."""
+    s = np.arange(0.0, HILLY_LENGTH_M + 1.0, 20.0)
+    route = Route.from_arrays(s, 100.0 + HILL_AMPLITUDE_M * np.sin(2.0 * np.pi * s / HILL_WAVELENGTH_M), name="short hills")
+    scenario = make_scenario(
+        route={"builtin": "flat_track", "step_m": 2000.0},
+        car=HILLY_CAR, environment={"air_density_kg_m3": DENSITY},
+        battery={"capacity_wh": 200.0, "initial_soc": 1.0, "min_soc": 0.0, "final_soc": 0.0},
+        solar={"model": "constant", "power_w": HILLY_SUN_W},
+        race={"start": "2023-10-22T08:00:00+09:30", "driving_window": ["08:00", "17:00"], "initial_speed_kph": 0.0,
+              "control_stops": [{"distance_km": 10.0, "minutes": 10, "name": "Half-way"}]},
+    )
+    return scenario, route
+
+
+def cruise_lowest_energy_j(speed_mps: float, route, capacity_j: float) -> float:
+    """The battery's lowest level on a cruise at ``speed_mps`` over the route's own points,
+    eq. (2.18) at constant speed with the descents' surplus braked, a launch from rest at
+    the start and after the stop, and the stop's 10 minutes of sun [J]."""
+    mass_g = HILLY_CAR["mass_kg"] * STANDARD_GRAVITY
+    s, z = np.asarray(route.distance_m), np.asarray(route.elevation_m)
+    ds, dz = np.diff(s), np.diff(z)
+    angle = np.arctan2(dz, ds)
+    load = 0.5 * DENSITY * HILLY_CAR["drag_area_m2"] * speed_mps**2 + HILLY_CAR["mu1"] * mass_g * np.cos(angle) + mass_g * np.sin(angle)
+    step = np.maximum(load, 0.0) * np.hypot(ds, dz) / HILLY_CAR["drive_efficiency"] - HILLY_SUN_W * ds / speed_mps
+    launch = 0.5 * HILLY_CAR["mass_kg"] * speed_mps**2 / HILLY_CAR["drive_efficiency"]
+    after_stop = np.where(s[1:] > 10_000.0, launch - HILLY_SUN_W * 600.0, 0.0)
+    used = np.cumsum(step) + launch + after_stop
+    return capacity_j - float(np.max(used))
+
+
+def test_the_cruise_of_a_race_in_days_keeps_its_battery_over_hills_shorter_than_the_step():
+    from planner import SolveOptions
+    from planner.environment import race_context
+    from planner.ocp.guesses import fastest_cruise
+
+    scenario, route = short_hills_race()
+    ctx = race_context(scenario, route, SolveOptions(quiet=True), 3 * 86400.0)
+    cruise = fastest_cruise(ctx)
+    capacity_j = 200.0 * 3600.0
+    # The cruise's 200 m cells see 600 m hills a little flattened: measured 5.1 % of the
+    # pack short on the route's own 20 m points (cells of 50 m: 2.0 %, 20 m: +0.3 %);
+    # cells of the 2 km step, as before, were 63 % short.
+    assert cruise_lowest_energy_j(cruise.speed_mps, route, capacity_j) >= -0.06 * capacity_j
+    # and not needlessly slow: 5 % faster would run the pack flat
+    assert cruise_lowest_energy_j(1.05 * cruise.speed_mps, route, capacity_j) < 0.0

@@ -417,25 +417,52 @@ class CruiseRun:
     finish_s: float
 
 
-class _CruiseTrack:
-    """The route cut into cells for the cruise simulation, with cumulative time and traction energy."""
+#: Longest cell of the cruise simulation [m]: the hills' climbs and descents cost
+#: energy a mesh step's mean grade hides (corpus case 280: 3,566 m of climb, cells of
+#: 1.9 km gave a 21.9 km/h cruise whose guess the NLP found infeasible; 200 m cells
+#: 7.6 km/h, 50 m 7.3 km/h).
+CRUISE_CELL_M = 200.0
 
-    def __init__(self, ctx: RaceContext, cruise_mps: float):
-        route, model = ctx.route, ctx.model
-        cells = max(8, int(math.ceil(ctx.length_m / ctx.step_m)))
+
+@dataclass
+class _CruiseTerrain:
+    """The route cut into cells for the cruise simulation, the same for every cruise speed."""
+
+    grid: np.ndarray
+    middle: np.ndarray
+    ds: np.ndarray
+    grade: np.ndarray
+    heading: np.ndarray | None
+    held_mps: np.ndarray
+
+    @classmethod
+    def of(cls, ctx: RaceContext) -> "_CruiseTerrain":
+        route = ctx.route
+        cells = max(8, int(math.ceil(ctx.length_m / min(ctx.step_m, CRUISE_CELL_M))))
         points = [np.linspace(0.0, ctx.length_m, cells + 1), [s.distance_m for s in ctx.stops], route.speed_limit_changes()]
         grid = np.unique(np.concatenate([np.asarray(p, dtype=float) for p in points]))
         middle = 0.5 * (grid[1:] + grid[:-1])
         # what the motor holds on the climbs too, as the phases' guesses will drive it: a
         # cruise faster than that reaches its stops and day ends sooner than any guess
         free = Boundary(None, None, 0.0, ctx.initial_energy_j, ctx.min_energy_j, ctx.max_energy_j, ctx.min_energy_j)
-        climbing = speed_envelope(model, ctx.stretch(grid), free)
+        climbing = speed_envelope(ctx.model, ctx.stretch(grid), free)
         held = np.minimum(np.minimum(climbing[1:], climbing[:-1]), ctx.speed_limits(middle))
-        speed = np.maximum(np.minimum(cruise_mps, held), CREEP_SPEED)
         grade = physics.climb_angle(route.mean_grade_between(grid[:-1], grid[1:]))
-        ds = np.diff(grid)
-        # the wind as the car meets it: its heading, and the cruise's clock without stops
         heading = route.heading_at(middle) if route.has_coordinates else None
+        return cls(grid, middle, np.diff(grid), grade, heading, held)
+
+
+class _CruiseTrack:
+    """One cruise speed on the race's :class:`_CruiseTerrain`, with cumulative time and traction energy."""
+
+    def __init__(self, ctx: RaceContext, cruise_mps: float):
+        model = ctx.model
+        if ctx.cruise_terrain is None:
+            ctx.cruise_terrain = _CruiseTerrain.of(ctx)
+        terrain = ctx.cruise_terrain
+        grid, middle, ds, grade, heading = terrain.grid, terrain.middle, terrain.ds, terrain.grade, terrain.heading
+        speed = np.maximum(np.minimum(cruise_mps, terrain.held_mps), CREEP_SPEED)
+        # the wind as the car meets it: its heading, and the cruise's clock without stops
         clock = np.cumsum(ds / speed) - 0.5 * ds / speed
         force = model.resisting_force(speed, grade, middle, clock, heading)
         drive = np.maximum(force, 0.0)

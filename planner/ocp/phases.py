@@ -473,6 +473,8 @@ class RaceContext:
     warm_layout: object = None
     reporter: object = None
     _splines: RouteSplines | None = field(default=None, repr=False)
+    #: the cruise simulation's cells, built on first use (:mod:`planner.ocp.guesses`)
+    cruise_terrain: object = field(default=None, repr=False)
 
     @classmethod
     def create(cls, scenario, route, model: VehicleModel, step_m: float, horizon_s: float, options=None, start_s: float = 0.0) -> "RaceContext":
