@@ -84,7 +84,7 @@ def test_a_limit_the_car_can_hold_is_kept():
     assert speed_envelope(model, stretch, FREE) == pytest.approx([15.0, 15.0, 15.0])
 
 
-# ---- the cruise of a race in days sees the hills its mesh step hides --------------------
+# ---- the hill cruise of a race in days sees the hills its mesh step hides ---------------
 HILL_AMPLITUDE_M, HILL_WAVELENGTH_M, HILLY_LENGTH_M = 4.0, 600.0, 20_000.0
 HILLY_CAR = {"mass_kg": 300.0, "drag_area_m2": 0.12, "mu1": 0.005, "mu2_s_per_m": 0.0, "drive_efficiency": 0.9,
              "max_drive_power_w": 5000.0, "regen_efficiency": 0.0}
@@ -123,18 +123,18 @@ def cruise_lowest_energy_j(speed_mps: float, route, capacity_j: float) -> float:
     return capacity_j - float(np.max(used))
 
 
-def test_the_cruise_of_a_race_in_days_keeps_its_battery_over_hills_shorter_than_the_step():
+def test_the_hill_cruise_of_a_race_in_days_keeps_its_battery_over_hills_shorter_than_the_step():
     from planner import SolveOptions
     from planner.environment import race_context
-    from planner.ocp.guesses import fastest_cruise
+    from planner.ocp.guesses import HILL_CELL_M, fastest_cruise
 
     scenario, route = short_hills_race()
     ctx = race_context(scenario, route, SolveOptions(quiet=True), 3 * 86400.0)
-    cruise = fastest_cruise(ctx)
+    cruise = fastest_cruise(ctx, HILL_CELL_M)
     capacity_j = 200.0 * 3600.0
     # The cruise's 200 m cells see 600 m hills a little flattened: measured 5.1 % of the
     # pack short on the route's own 20 m points (cells of 50 m: 2.0 %, 20 m: +0.3 %);
-    # cells of the 2 km step, as before, were 63 % short.
+    # cells of the 2 km step (the first cruise's) are 63 % short.
     assert cruise_lowest_energy_j(cruise.speed_mps, route, capacity_j) >= -0.06 * capacity_j
     # and not needlessly slow: 5 % faster would run the pack flat
     assert cruise_lowest_energy_j(1.05 * cruise.speed_mps, route, capacity_j) < 0.0

@@ -36,6 +36,7 @@ from ..plan import J_PER_WH, Plan
 from . import check as checks
 from . import compiled
 from .guesses import (
+    HILL_CELL_M,
     SolvedValues,
     Start,
     check_climbable,
@@ -542,9 +543,20 @@ def cautious_orderings(ctx: RaceContext, first: FirstGuess, tried):
 
     The fastest cruise never slows, so its order can leave a stop seconds too few to be
     served in its day once the car must brake into it and launch again; a slower
-    cruise's serves more stops at a day's end.
+    cruise's serves more stops at a day's end.  Before them, the fastest cruise over cells
+    of :data:`HILL_CELL_M` where the mesh step is longer: its energy sees the hills.
     """
     found = []
+    if first.cruise_mps and ctx.step_m > HILL_CELL_M:
+        # first the cruise that sees the hills its mesh step hides, if it orders otherwise
+        try:
+            hills = fastest_cruise(ctx, HILL_CELL_M)
+        except InfeasibleError:
+            hills = None
+        if hills is not None:
+            start = Start(f"cruise over {HILL_CELL_M:.0f} m cells at {hills.speed_mps * 3.6:.1f} km/h", lambda s, c=hills.speed_mps: np.full(np.shape(s), c))
+            if (hills.ordering, start.name) not in tried:
+                found.append((hills.ordering, dict(hills.night_m), [start]))
     for share in CAUTIOUS_CRUISE_SHARES if first.cruise_mps else ():
         cruise = simulate_cruise(ctx, share * first.cruise_mps, cautious=True)
         start = Start(f"cautious cruise at {cruise.speed_mps * 3.6:.1f} km/h", lambda s, c=cruise.speed_mps: np.full(np.shape(s), c))

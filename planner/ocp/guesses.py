@@ -417,11 +417,14 @@ class CruiseRun:
     finish_s: float
 
 
-#: Longest cell of the cruise simulation [m]: the hills' climbs and descents cost
-#: energy a mesh step's mean grade hides (corpus case 280: 3,566 m of climb, cells of
-#: 1.9 km gave a 21.9 km/h cruise whose guess the NLP found infeasible; 200 m cells
-#: 7.6 km/h, 50 m 7.3 km/h).
-CRUISE_CELL_M = 200.0
+#: Cells of the hill-resolving cruise [m], whose order of events is tried when none of
+#: the first cruise's has a plan: the climbs and descents cost energy that a mesh step's
+#: mean grade hides (corpus case 280: 3,566 m of climb, cells of its 1.9 km step gave a
+#: 21.9 km/h cruise whose order IPOPT found infeasible; 200 m cells 7.6 km/h, 50 m 7.3).
+#: The first cruise keeps the step's cells: the plan may use the hills a constant speed
+#: cannot, and from the slower cruise's order corpus case 44 settled on a day's end
+#: 800 s later.
+HILL_CELL_M = 200.0
 
 
 @dataclass
@@ -436,9 +439,9 @@ class _CruiseTerrain:
     held_mps: np.ndarray
 
     @classmethod
-    def of(cls, ctx: RaceContext) -> "_CruiseTerrain":
+    def of(cls, ctx: RaceContext, cell_m: float) -> "_CruiseTerrain":
         route = ctx.route
-        cells = max(8, int(math.ceil(ctx.length_m / min(ctx.step_m, CRUISE_CELL_M))))
+        cells = max(8, int(math.ceil(ctx.length_m / cell_m)))
         points = [np.linspace(0.0, ctx.length_m, cells + 1), [s.distance_m for s in ctx.stops], route.speed_limit_changes()]
         grid = np.unique(np.concatenate([np.asarray(p, dtype=float) for p in points]))
         middle = 0.5 * (grid[1:] + grid[:-1])
@@ -455,11 +458,14 @@ class _CruiseTerrain:
 class _CruiseTrack:
     """One cruise speed on the race's :class:`_CruiseTerrain`, with cumulative time and traction energy."""
 
-    def __init__(self, ctx: RaceContext, cruise_mps: float):
+    def __init__(self, ctx: RaceContext, cruise_mps: float, cell_m: float | None = None):
         model = ctx.model
+        cell_m = ctx.step_m if cell_m is None else min(ctx.step_m, cell_m)
         if ctx.cruise_terrain is None:
-            ctx.cruise_terrain = _CruiseTerrain.of(ctx)
-        terrain = ctx.cruise_terrain
+            ctx.cruise_terrain = {}
+        if cell_m not in ctx.cruise_terrain:
+            ctx.cruise_terrain[cell_m] = _CruiseTerrain.of(ctx, cell_m)
+        terrain = ctx.cruise_terrain[cell_m]
         grid, middle, ds, grade, heading = terrain.grid, terrain.middle, terrain.ds, terrain.grade, terrain.heading
         speed = np.maximum(np.minimum(cruise_mps, terrain.held_mps), CREEP_SPEED)
         # the wind as the car meets it: its heading, and the cruise's clock without stops
@@ -521,7 +527,7 @@ def rest_to_rest_loss_s(model: VehicleModel, speed_mps: float, steps: int = 64) 
     return launch + 0.5 * mass * speed_mps / max(model.full_braking_force, 1e-6)
 
 
-def simulate_cruise(ctx: RaceContext, cruise_mps: float, cautious: bool = False) -> CruiseRun:
+def simulate_cruise(ctx: RaceContext, cruise_mps: float, cautious: bool = False, cell_m: float | None = None) -> CruiseRun:
     """Race at one cruise speed (under the limits), stopping where the rules say [m s^-1].
 
     ``cautious``: each stretch between events also pays the time a stop and a launch cost
@@ -529,9 +535,10 @@ def simulate_cruise(ctx: RaceContext, cruise_mps: float, cautious: bool = False)
     could still follow it at least :data:`MIN_PHASE_M` on (else the day ends at it, reached
     no sooner than the rules allow), and a day's end keeps ``MIN_PHASE_M`` from its
     neighbours: the order of events a plan that starts and stops can keep, where the plain
-    cruise's (which never slows) may leave it seconds too few.
+    cruise's (which never slows) may leave it seconds too few.  ``cell_m``: the track's
+    longest cell [m] (the mesh step when None, never longer).
     """
-    track = _CruiseTrack(ctx, cruise_mps)
+    track = _CruiseTrack(ctx, cruise_mps, cell_m)
     clock, charges, stops = ctx.clock, ctx.charges, ctx.stops
     pause = rest_to_rest_loss_s(ctx.model, float(np.max(track.speed))) if cautious else 0.0
     if not math.isfinite(pause):
@@ -590,11 +597,12 @@ def simulate_cruise(ctx: RaceContext, cruise_mps: float, cautious: bool = False)
             return CruiseRun(cruise_mps, tuple(ordering), nights, -math.inf, math.inf)
 
 
-def fastest_cruise(ctx: RaceContext) -> CruiseRun:
+def fastest_cruise(ctx: RaceContext, cell_m: float | None = None) -> CruiseRun:
     """The fastest cruise whose battery never runs short.
 
     Speeds from the race maximum down by steps of 20 % until one is feasible, then a
     bisection between it and the last infeasible one.
+    ``cell_m`` is the track's longest cell [m] (:func:`simulate_cruise`).
 
     Raises
     ------
@@ -602,13 +610,13 @@ def fastest_cruise(ctx: RaceContext) -> CruiseRun:
         its floor within ``MAX_DAYS`` days
     """
     high = float(ctx.scenario.race.max_speed_kph) * KPH
-    best = simulate_cruise(ctx, high)
+    best = simulate_cruise(ctx, high, cell_m=cell_m)
     if best.lowest_margin_j >= 0.0:
         return best
     low = high
     for _ in range(16):
         low *= 0.8
-        best = simulate_cruise(ctx, low)
+        best = simulate_cruise(ctx, low, cell_m=cell_m)
         if best.lowest_margin_j >= 0.0:
             break
         high = low
@@ -622,7 +630,7 @@ def fastest_cruise(ctx: RaceContext) -> CruiseRun:
         )
     while high - low > 0.02:
         middle = 0.5 * (low + high)
-        candidate = simulate_cruise(ctx, middle)
+        candidate = simulate_cruise(ctx, middle, cell_m=cell_m)
         if candidate.lowest_margin_j >= 0.0:
             low, best = middle, candidate
         else:

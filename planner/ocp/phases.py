@@ -473,7 +473,7 @@ class RaceContext:
     warm_layout: object = None
     reporter: object = None
     _splines: RouteSplines | None = field(default=None, repr=False)
-    #: the cruise simulation's cells, built on first use (:mod:`planner.ocp.guesses`)
+    #: the cruise simulation's cells by their longest [m], built on first use (:mod:`planner.ocp.guesses`)
     cruise_terrain: object = field(default=None, repr=False)
 
     @classmethod
