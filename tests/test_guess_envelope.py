@@ -9,6 +9,11 @@ from the planner's own tables.  Catches an envelope that collapses to the creep 
 a long interval (the explicit step in ``v^2`` overshooting the equilibrium: a guess that
 crawls where the car could cruise, and a cruise's order of events that its guess cannot
 keep), and one that lets the car go faster on a climb than its motor can hold.
+
+The hill cruise of a race in days (the first fallback order of events) is driven again
+over the route's own points, at constant speed with eq. (2.18) and the descents' surplus
+braked.  Catches a cruise whose cells hide the hills (its battery runs flat on them), one
+needlessly slow, and a fallback that is no longer offered.
 """
 
 from __future__ import annotations
@@ -138,3 +143,23 @@ def test_the_hill_cruise_of_a_race_in_days_keeps_its_battery_over_hills_shorter_
     assert cruise_lowest_energy_j(cruise.speed_mps, route, capacity_j) >= -0.06 * capacity_j
     # and not needlessly slow: 5 % faster would run the pack flat
     assert cruise_lowest_energy_j(1.05 * cruise.speed_mps, route, capacity_j) < 0.0
+
+
+def test_the_hill_cruise_is_the_first_fallback_order_where_the_step_hides_hills():
+    # (what its order gives a race is corpus case 280's: NOTES, "The first guesses' speeds
+    # on coarse meshes"; too slow for the suite)
+    from types import SimpleNamespace
+
+    from planner import SolveOptions
+    from planner.environment import race_context
+    from planner.ocp.drive import cautious_orderings
+    from planner.ocp.guesses import HILL_CELL_M, fastest_cruise
+
+    scenario, route = short_hills_race()
+    ctx = race_context(scenario, route, SolveOptions(quiet=True), 3 * 86400.0)
+    first = fastest_cruise(ctx)
+    hills = fastest_cruise(ctx, HILL_CELL_M)
+    assert hills.speed_mps < 0.8 * first.speed_mps  # the step's cells hide the braked descents
+    ordering, nights, (start,) = cautious_orderings(ctx, SimpleNamespace(cruise_mps=first.speed_mps), set())[0]
+    assert ordering == hills.ordering
+    assert float(start.speed_at(np.array([5000.0]))[0]) == pytest.approx(hills.speed_mps)
