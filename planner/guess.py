@@ -42,10 +42,11 @@ def speed_envelope(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     ds = np.diff(s)
     mass = model.effective_mass
     brakes = model.full_braking_force
-    load = _road_load_table(model, stretch, float(np.max(v)))
+    grid, loads = _road_loads(model, stretch, float(np.max(v)))
+    load = _road_load_table(grid, loads)
     # where the load outgrows the motor, the car slows towards the speed the motor holds
     # on that grade, never below it, however long the interval
-    held = sustainable_speeds(model, stretch, float(np.max(v))).tolist()
+    held = _held_speeds(model, grid, loads).tolist()
     # the passes are sequential: Python floats and lists are several times faster here
     v, ds = v.tolist(), ds.tolist()
     for k in range(len(ds)):
@@ -58,15 +59,24 @@ def speed_envelope(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     return np.asarray(v)
 
 
-def _road_load_table(model: VehicleModel, stretch: Stretch, top_speed_mps: float):
-    """Road load D + R + W_x [N] at node ``k`` and speed ``v`` [m s^-1], interpolated in
-    a table over 64 speeds up to ``top_speed_mps`` built once, so that the node-by-node
-    passes need no physics calls."""
-    s, grade = stretch.distance_m, stretch.grade_rad
-    top = max(top_speed_mps, 1.0)
-    grid = np.linspace(0.0, top, 64)
-    rows = model.resisting_force(grid[None, :], grade[:, None], s[:, None]).tolist()
-    per_step = (grid.size - 1) / top
+#: Speeds of the road-load table, from rest to the stretch's top speed [-].
+LOAD_TABLE_SPEEDS = 64
+
+
+def _road_loads(model: VehicleModel, stretch: Stretch, top_speed_mps: float):
+    """The road load D + R + W_x [N] at every node over :data:`LOAD_TABLE_SPEEDS` speeds
+    from rest to ``top_speed_mps`` [m s^-1]: (the speeds [m s^-1], the loads, one row per
+    node [N])."""
+    grid = np.linspace(0.0, max(top_speed_mps, 1.0), LOAD_TABLE_SPEEDS)
+    loads = np.asarray(model.resisting_force(grid[None, :], stretch.grade_rad[:, None], stretch.distance_m[:, None]), dtype=float)
+    return grid, loads * np.ones((stretch.distance_m.size, 1))
+
+
+def _road_load_table(grid: np.ndarray, loads: np.ndarray):
+    """Road load [N] at node ``k`` and speed ``v`` [m s^-1], interpolated in the table of
+    :func:`_road_loads`, so that the node-by-node passes need no physics calls."""
+    rows = loads.tolist()
+    per_step = (grid.size - 1) / grid[-1]
 
     def load(k: int, v: float) -> float:
         # linear in the uniform speed grid, held at its ends (as np.interp)
@@ -78,23 +88,25 @@ def _road_load_table(model: VehicleModel, stretch: Stretch, top_speed_mps: float
     return load
 
 
-def sustainable_speeds(model: VehicleModel, stretch: Stretch, top_speed_mps: float, count: int = 64) -> np.ndarray:
-    """At each node, the highest speed up to which full drive force and power meet the
-    road load on the node's grade (``top_speed_mps`` where they always do, 0 where they
-    never do) [m s^-1]; between ``count`` speeds the crossing is interpolated."""
-    top = max(top_speed_mps, 1.0)
-    grid = np.linspace(0.0, top, count)
-    net = model.full_drive_force(grid)[None, :] - np.asarray(
-        model.resisting_force(grid[None, :], stretch.grade_rad[:, None], stretch.distance_m[:, None]), dtype=float
-    )
+def _held_speeds(model: VehicleModel, grid: np.ndarray, loads: np.ndarray) -> np.ndarray:
+    """Per node, the highest table speed up to which full drive force and power meet the
+    load, the crossing interpolated (:func:`sustainable_speeds`) [m s^-1]."""
+    net = model.full_drive_force(grid)[None, :] - loads
     short = net < 0.0
-    first = np.where(short.any(axis=1), np.argmax(short, axis=1), count)
-    speeds = np.full(first.size, top)
-    rows = np.flatnonzero((first > 0) & (first < count))
+    first = np.where(short.any(axis=1), np.argmax(short, axis=1), grid.size)
+    speeds = np.full(first.size, grid[-1])
+    rows = np.flatnonzero((first > 0) & (first < grid.size))
     below, above = net[rows, first[rows] - 1], net[rows, first[rows]]
     speeds[rows] = grid[first[rows] - 1] + (grid[1] - grid[0]) * below / (below - above)
     speeds[first == 0] = 0.0
     return speeds
+
+
+def sustainable_speeds(model: VehicleModel, stretch: Stretch, top_speed_mps: float) -> np.ndarray:
+    """At each node, the highest speed up to which full drive force and power meet the
+    road load on the node's grade (``top_speed_mps`` where they always do, 0 where they
+    never do) [m s^-1]; between the table's speeds the crossing is interpolated."""
+    return _held_speeds(model, *_road_loads(model, stretch, top_speed_mps))
 
 
 def _fixed_finish_speed(boundary: Boundary):
@@ -128,7 +140,7 @@ def boundary_ramps(model: VehicleModel, stretch: Stretch, boundary: Boundary) ->
     if not known:
         return np.zeros(s.size)
     # (a climb into the finish may need more than the finish speed: up to the limits)
-    load = _road_load_table(model, stretch, max(known + [float(np.max(stretch.speed_limit_mps))]))
+    load = _road_load_table(*_road_loads(model, stretch, max(known + [float(np.max(stretch.speed_limit_mps))])))
     ramp = np.zeros(s.size)
     if boundary.initial_speed_mps is not None:
         ramp[0] = boundary.initial_speed_mps

@@ -548,7 +548,8 @@ def cautious_orderings(ctx: RaceContext, first: FirstGuess, tried):
     """
     found = []
     if first.cruise_mps and ctx.step_m > HILL_CELL_M:
-        # first the cruise that sees the hills its mesh step hides, if it orders otherwise
+        # first the cruise that sees the hills its mesh step hides (its order may be the
+        # failed one: from a slower start it can still solve)
         try:
             hills = fastest_cruise(ctx, HILL_CELL_M)
         except InfeasibleError:
