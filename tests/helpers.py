@@ -337,6 +337,18 @@ def reintegrate(
     return Reintegration(s, v, t, energy, drive, braking, power, throughput)
 
 
+def sun_wholly_taken(soc, max_soc: float = 1.0) -> np.ndarray:
+    """Nodes whose ``solar_power_w`` must be the sun's whole power: the battery below its
+    ceiling there and at both neighbours (a full battery refuses what it cannot store,
+    shown as array power not taken on the intervals next to it: a launch from rest with
+    a full battery in strong sun, a cruise with sun to spare)."""
+    full = np.asarray(soc, dtype=float) >= max_soc - 1e-6
+    near = full.copy()
+    near[1:] |= full[:-1]
+    near[:-1] |= full[1:]
+    return ~near
+
+
 def plan_regen_share(plan) -> np.ndarray:
     """Per interval, the share of the plan's braking force taken by the motor [-].
 
@@ -363,6 +375,8 @@ def node_speed_caps(route, distance_m, max_speed_kph) -> np.ndarray:
 #: Relative and absolute tolerances of the time-domain integration (scipy DOP853) [-].
 ODE_RTOL = 1e-10
 ODE_ATOL = 1e-10
+#: Samples of a segment's power where the battery may fill inside it (:func:`drive_forward`) [-].
+SPILL_SAMPLES = 257
 #: Default tolerances of :func:`assert_consistent` [-]: the arrival time (of the plan's
 #: total), the final battery energy (of the energy throughput) and the wheel work the
 #: plan's forces fail to do (of the wheel work).  Tests that know what their mesh
@@ -448,7 +462,10 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
     between the route's points, so its slope is exact and piecewise constant), the forces
     from :func:`planner.physics.road_load` (still air), and the battery's traction power
     ``F_d V / eta_d - F_r V eta_r`` integrated alongside; the bus (``aux - solar``, a
-    constant sun) adds its power times the integrated time.  All segments are integrated
+    constant sun) adds its power times the integrated time.  Where the battery could fill
+    inside a segment, its power is sampled along the segment's motion and the charge
+    clipped at the ceiling at every sample, as a full battery refuses it (without the
+    car's losses; with them, node to node).  All segments are integrated
     at once (one ``solve_ivp`` call over a vector state, DOP853) for the longest segment's
     time and more, and each segment's arrival at its end is found on the dense output.
 
@@ -642,8 +659,30 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
     energy = np.empty(n + 1)
     energy[0] = battery.initial_soc * battery.capacity_j if initial_energy_j is None else initial_energy_j
     ceiling = battery.max_soc * battery.capacity_j
+
+    def spilled_inside(k, start_energy):
+        """What a full battery refuses inside segment k [J]: its power sampled on the
+        segment's own motion and the charge clipped at the ceiling at every sample (a
+        launch from rest in strong sun charges, then draws; node to node the two cancel)."""
+        times = np.linspace(0.0, tau[k] - delta[k], SPILL_SAMPLES)
+        state = run.sol(times)
+        rise = route.elevation_at(start[k] + state[k]) - route.elevation_at(start[k])
+        speed = np.sqrt(np.maximum(2.0 * (state[n + k] - weight * rise) / mass_e, 0.0))
+        traction = physics.battery_power(
+            drive[k], regen[k], speed, drive_efficiency=car.drive_efficiency,
+            regen_efficiency=regen_efficiency, aux_power=0.0, solar_power=0.0,
+        )
+        steps = -0.5 * (traction[1:] + traction[:-1] + 2.0 * (car.aux_power_w - solar)) * np.diff(times)
+        held, free = start_energy, start_energy + float(np.sum(steps))
+        for step in steps:
+            held = min(held + step, max(ceiling, held))
+        return max(free - held, 0.0)
+
+    # most the battery could gain inside a segment: the sun less the aux load, no traction
+    reach = np.maximum(solar - car.aux_power_w, 0.0) * tau if not losses else np.zeros(n)
     for k in range(n):
-        energy[k + 1] = min(energy[k] + change[k], max(ceiling, energy[k]))
+        spill = spilled_inside(k, energy[k]) if energy[k] + reach[k] > ceiling else 0.0
+        energy[k + 1] = min(energy[k] + change[k] - spill, max(ceiling, energy[k]))
 
     drag, rolling = loads(start + 0.5 * length, 0.5 * (v[:-1] + v[1:]))
     along = weight * np.diff(route.elevation_at(s)) / length

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import PROFILE_COLUMNS, SUMMARY_KEYS, assert_consistent, plan_from_profile, read_profile
+from helpers import PROFILE_COLUMNS, SUMMARY_KEYS, assert_consistent, plan_from_profile, read_profile, sun_wholly_taken
 from planner.scenario import load_scenario
 from planner.solver import load_route_for
 
@@ -117,7 +117,10 @@ def test_solve_flat_track_writes_the_four_files(flat_solved):
     assert_consistent(plan_from_profile(columns), scenario, route)
     capacity_wh = scenario.battery.capacity_wh
     assert np.allclose(columns["soc"], columns["battery_energy_wh"] / capacity_wh, atol=1e-5)
-    assert np.allclose(columns["solar_power_w"], scenario.solar.power_w)
+    # the sun planned with is the sun asked for, less what a full battery refuses
+    taken = sun_wholly_taken(columns["soc"], scenario.battery.max_soc)
+    assert np.allclose(columns["solar_power_w"][taken], scenario.solar.power_w)
+    assert taken.sum() >= columns["soc"].size - 3 and np.all(columns["solar_power_w"] <= scenario.solar.power_w + 1e-6)
 
 
 def test_set_overrides_a_key_and_changes_the_result(flat_solved, tmp_path):

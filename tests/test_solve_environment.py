@@ -41,7 +41,7 @@ import pyproj
 import pytest
 from scipy.optimize import brentq
 
-from helpers import PROFILE_COLUMNS, SUMMARY_KEYS, read_profile
+from helpers import PROFILE_COLUMNS, SUMMARY_KEYS, read_profile, sun_wholly_taken
 from planner import physics
 from planner.problem import VehicleModel
 from planner.route import Route, load_route
@@ -290,16 +290,22 @@ def test_cli_solves_routes_suns_and_winds(tmp_path, route, sun, wind):
         profile["battery_power_w"], profile["battery_energy_wh"] * J_PER_WH,
     )
     assert profile["distance_m"][-1] == pytest.approx(SMALL_ROUTE_M, rel=1e-3)
-    # the sun asked for is the sun planned with
-    solar = profile["solar_power_w"]
+    # the sun asked for is the sun planned with, less what the full battery refuses at
+    # the launch (the first two nodes)
+    taken = sun_wholly_taken(profile["soc"])
+    assert taken.sum() >= taken.size - 3
+    solar = profile["solar_power_w"][taken]
     if sun == "constant":
         assert np.allclose(solar, 700.0)
     elif sun == "table":
         powers = [p for _, p in SUN_TABLE]
-        hours = profile["time_s"] / 3600.0
+        hours = profile["time_s"][taken] / 3600.0
         assert np.all(solar >= 0.99 * min(powers)) and np.all(solar <= 1.01 * max(powers))
         # the spline passes through the table's rows: 450 W at the start, rising after it
-        assert solar[0] == pytest.approx(SUN_TABLE[0][1], abs=1e-3)
+        # (the first wholly taken node is seconds in; the table rises by at most 0.1 W/s)
+        first_s = hours[0] * 3600.0
+        assert first_s < 10.0
+        assert solar[0] == pytest.approx(SUN_TABLE[0][1], abs=1e-3 + 0.1 * first_s)
         assert np.all(np.diff(solar[hours < SUN_TABLE[1][0]]) > -1e-3)
         assert solar[-1] > solar[0] + 10.0
     else:

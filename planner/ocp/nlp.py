@@ -180,7 +180,6 @@ def _phase_bounds(
         time_high[-1] = close - ctx.stops[phase.end.stop].duration_s
     return PhaseBounds(
         speed_low, speed_high, limit, energy_low, energy_high, time_low, time_high, floor, ceiling, offset, time_scale_s, zone,
-        launch_ceiling=ctx.has_events,
     )
 
 

@@ -85,7 +85,7 @@ def with_midpoints(model: VehicleModel, stretch: Stretch, values: dict):
     return fine, fine_values
 
 
-def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j: float, capacity_j: float, in_days: bool = False) -> Plan:
+def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j: float, capacity_j: float) -> Plan:
     """A :class:`Plan` of one phase from the NLP's physical values.
 
     Parameters
@@ -96,8 +96,6 @@ def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j
         above the NLP's by the caller (charge given back at a link)
     max_energy_j : the battery's ceiling [J]
     capacity_j : the battery's capacity [J]
-    in_days : a phase of a race in days (its launch from rest keeps to the NLP's
-        ceiling row, :func:`planner.ocp.transcriptions.launch_ceiling_j`)
     """
     if "speed_mid" in values:
         stretch, values = with_midpoints(model, stretch, values)
@@ -150,7 +148,7 @@ def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j
             )
         steps = np.maximum(offered, np.diff(values["energy"]))
         launch_top = math.inf
-        if in_days and speed[0] <= 0.0 and not model.has_losses:
+        if speed[0] <= 0.0 and not model.has_losses:
             # a launch from rest spills what a full battery is offered until the drive
             # draws more than the sun gives (the NLP's row): not credited when a link's
             # charge is given back
@@ -201,7 +199,7 @@ def phase_plans(ctx: RaceContext, phases, nodes, phase_values) -> list[Plan]:
             taken = min(float(before.energy_j[-1]) + charge, max(ctx.max_energy_j, float(values["energy"][0])))
             values["energy"] = np.array(values["energy"], dtype=float)
             values["energy"][0] = max(taken, float(values["energy"][0]))
-        plans.append(build_plan(ctx.model, ctx.stretch(at), values, ctx.max_energy_j, ctx.capacity_j, in_days=ctx.has_events))
+        plans.append(build_plan(ctx.model, ctx.stretch(at), values, ctx.max_energy_j, ctx.capacity_j))
     return plans
 
 

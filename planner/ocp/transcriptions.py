@@ -136,8 +136,6 @@ class PhaseBounds:
     time_offset_s, time_scale_s : the clock is ``offset + scale * raw`` [s]
     spill_zone : the intervals whose battery row may spill (trapezoidal), or None to
         choose them from the first guess
-    launch_ceiling : a launch from rest keeps the ceiling inside its first interval
-        (:func:`_launch_ceiling_row`; races in days, whose tests clip the battery there)
     """
 
     speed_low: np.ndarray
@@ -152,7 +150,6 @@ class PhaseBounds:
     time_offset_s: float
     time_scale_s: float
     spill_zone: np.ndarray | None = None
-    launch_ceiling: bool = False
 
 
 @dataclass
@@ -234,8 +231,7 @@ LAUNCH_POWER_SMOOTHING_W = 1.0
 
 
 def _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun, drive, regen, index):
-    """The ceiling inside the first interval of a phase that starts at rest (trapezoidal,
-    races in days).
+    """The ceiling inside the first interval of a phase that starts at rest (trapezoidal).
 
     At rest the battery takes the sun less the aux load (``P_a < 0``); launching, the
     traction power rises past it.  A full battery spills what it is offered until the
@@ -328,7 +324,7 @@ class Trapezoidal(Transcription):
             bus = numbers.model.aux_power_w - numbers.sun_scale * sun
             steps = take(energy[1:] - energy[:-1]) + take(ds) * take(numbers.model.traction_energy_rate(drive, regen))
             spilled = -ca.sum2(steps + take(clock[1:] - clock[:-1]) * 0.5 * take(bus[:, 1:] + bus[:, :-1]))
-        if bounds.launch_ceiling and zone and zone[0] == 0 and bounds.speed_high[0] == 0.0 and not model.has_losses:
+        if zone and zone[0] == 0 and bounds.speed_high[0] == 0.0 and not model.has_losses:
             _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun, drive, regen, index)
         if np.isfinite(car.max_drive_power_w):
             program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w, name=f"power_{index}")
