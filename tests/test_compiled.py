@@ -205,6 +205,34 @@ def test_by_default_a_function_is_compiled_once_it_is_called_often(cache, monkey
 
 
 @needs_compiler
+def test_by_default_a_function_the_cache_holds_is_compiled_at_once(cache, monkeypatch):
+    """Unset ``SOLAR_PLANNER_COMPILED``: a function with few uses that no process compiled
+    stays interpreted and compiles nothing; once compiled into the cache, a new process
+    asking for it with as few uses loads it, compiled, without calling the compiler.
+    Catches: the short phases of a race in days left to the interpreter although this
+    machine compiled their function before (the WSC in days solved in 10.1 s against
+    7.2 s), and a cold compile paid at once on a small race."""
+    monkeypatch.delenv("SOLAR_PLANNER_COMPILED")
+    folder, log = cache
+    function = _small_function()
+    assert compiled(function, uses=10) is function
+    assert _calls(log) == 0
+    compiled_module.reset()
+    monkeypatch.setenv("SOLAR_PLANNER_COMPILED", "always")
+    assert compiled(_small_function()) is not function
+    assert _calls(log) == 1
+    compiled_module.reset()  # as a new process would start: nothing compiled in memory
+    monkeypatch.delenv("SOLAR_PLANNER_COMPILED")
+    start = compiled_module.marker()
+    loaded = compiled(_small_function(), uses=10)
+    assert compiled_module.is_compiled(loaded) and compiled_module.evaluation(start) == "compiled"
+    assert _calls(log) == 1, "loaded from the cache, not compiled again"
+    point = [np.array([0.3, -0.2, 0.5]), np.array([[0.1, 0.7], [-0.4, 0.2]]), np.array([1.1, 0.6, -0.3, 0.8])]
+    for ours, theirs in zip(loaded(*point), function(*point)):
+        np.testing.assert_allclose(np.asarray(ours), np.asarray(theirs), rtol=1e-12, atol=1e-12)
+
+
+@needs_compiler
 def test_a_compiled_spline_and_its_derivatives_equal_the_interpreted(cache):
     """The sun's and wind's B-spline wrapper (an MX function) compiled: value, Jacobian and
     Hessian equal the interpreter's, and the derivatives are compiled too.  Catches: an MX

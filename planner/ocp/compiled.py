@@ -12,19 +12,20 @@ at the function's inputs or outputs: any function is compiled the same way.
 The compiler is called through a small shell script that keeps every shared library it
 builds in a cache folder, named by the CRC and the size of the generated source and checked
 against a stored copy of that source byte for byte.  The generated source is the function's
-structure (and, while the car's numbers are constants in it, those numbers): the same model
-is compiled once, and every later build of it, in this process or another, loads the
-library.  Cache entries are written to a temporary name and renamed, so that processes
+structure (the car's, battery's and sun's numbers are inputs): the same model is compiled
+once, and every later build of it, in this process or another, loads the library.  Cache entries are written to a temporary name and renamed, so that processes
 planning at the same time share the folder safely.
 
 Environment variables:
 
 ``SOLAR_PLANNER_COMPILED``
-    unset or ``auto``: a function is compiled once the NLPs built in this process have
-    called it :data:`MIN_USES` times per evaluation, summed over the phases of a race and
-    over its builds (orderings, meshes, cases): a compile costs a second or two once per
-    model and machine, the loading of a cached library a few hundredths of a second per
-    process, and on a small race the interpreter is as fast; ``1``, ``true``, ``yes``,
+    unset or ``auto``: a function is compiled at once when this machine's cache holds it
+    already (a process compiled it before), and otherwise once the NLPs built in this
+    process have called it :data:`MIN_USES` times per evaluation, summed over the phases
+    of a race and over its builds (orderings, meshes, cases): a compile costs a second or
+    two once per model and machine, the loading of a cached library a few hundredths of
+    a second per process, and loaded, even the flat track's 80 intervals solve faster
+    compiled; ``1``, ``true``, ``yes``,
     ``on`` or ``always``: every function; ``0``, ``false``, ``no`` or ``off``: none,
     CasADi's interpreter throughout.
 ``SOLAR_PLANNER_CACHE``
@@ -216,7 +217,7 @@ def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
         return _interpreted(function, digest)
     # the uses add up over the phases of a race and its builds (orderings, meshes, cases)
     _State.uses[digest] = _State.uses.get(digest, 0) + int(uses)
-    if mode == "auto" and _State.uses[digest] < MIN_USES:
+    if mode == "auto" and _State.uses[digest] < MIN_USES and not _known(digest):
         return _interpreted(function, digest)
     reason = _why_not()
     if reason is not None:
@@ -243,11 +244,34 @@ def compiled(function: ca.Function, uses: int = MIN_USES) -> ca.Function:
             return _interpreted(function, digest)
         if _interrupted(pressed):
             raise KeyboardInterrupt
+        _remember(digest)
         if len(_State.made) >= MEMORY:
             _State.made.pop(next(iter(_State.made)))
         _State.made[digest] = made
     _State.counts["compiled"] += 1
     return made
+
+
+def _known_marker(digest: str) -> Path:
+    """The empty file that says this machine's cache holds the function of ``digest``."""
+    _, folder = _jit_options(str(cache_folder()), _compiler())
+    return folder / "known" / digest
+
+
+def _known(digest: str) -> bool:
+    """Whether a process compiled the function of ``digest`` into this machine's cache
+    (loading it then costs far less than the interpreter would)."""
+    return _why_not() is None and _known_marker(digest).is_file()
+
+
+def _remember(digest: str) -> None:
+    """Mark the function of ``digest`` as compiled into the cache (:func:`_known`)."""
+    marker = _known_marker(digest)
+    try:
+        marker.parent.mkdir(exist_ok=True)
+        marker.touch()
+    except OSError:  # a read-only cache still serves what it holds
+        pass
 
 
 def _interrupted(pressed: Path) -> bool:
