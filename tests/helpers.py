@@ -464,8 +464,8 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
     ``F_d V / eta_d - F_r V eta_r`` integrated alongside; the bus (``aux - solar``, a
     constant sun) adds its power times the integrated time.  Where the battery could fill
     inside a segment, its power is sampled along the segment's motion and the charge
-    clipped at the ceiling at every sample, as a full battery refuses it (without the
-    car's losses; with them, node to node).  All segments are integrated
+    clipped at the ceiling at every sample, as a full battery refuses it (the chemical
+    power with the car's losses).  All segments are integrated
     at once (one ``solve_ivp`` call over a vector state, DOP853) for the longest segment's
     time and more, and each segment's arrival at its end is found on the dense output.
 
@@ -668,18 +668,26 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
         state = run.sol(times)
         rise = route.elevation_at(start[k] + state[k]) - route.elevation_at(start[k])
         speed = np.sqrt(np.maximum(2.0 * (state[n + k] - weight * rise) / mass_e, 0.0))
-        traction = physics.battery_power(
-            drive[k], regen[k], speed, drive_efficiency=car.drive_efficiency,
-            regen_efficiency=regen_efficiency, aux_power=0.0, solar_power=0.0,
-        )
-        steps = -0.5 * (traction[1:] + traction[:-1] + 2.0 * (car.aux_power_w - solar)) * np.diff(times)
-        held, free = start_energy, start_energy + float(np.sum(steps))
-        for step in steps:
-            held = min(held + step, max(ceiling, held))
+        if losses:
+            terminal = traction_power(scenario, speed, drive[k], regen[k]) + car.aux_power_w - sun_power(scenario, solar, speed)
+            rate = lambda j, energy_j: chemical_power(scenario, terminal[j], energy_j / battery.capacity_j)
+        else:
+            power = physics.battery_power(
+                drive[k], regen[k], speed, drive_efficiency=car.drive_efficiency,
+                regen_efficiency=regen_efficiency, aux_power=car.aux_power_w, solar_power=solar,
+            )
+            rate = lambda j, energy_j: power[j]
+        free = held = start_energy
+        for j, dt in enumerate(np.diff(times)):
+            free_step = -0.5 * (rate(j, free) + rate(j + 1, free)) * dt
+            held_step = -0.5 * (rate(j, held) + rate(j + 1, held)) * dt
+            free += free_step
+            held = min(held + held_step, max(ceiling, held))
         return max(free - held, 0.0)
 
-    # most the battery could gain inside a segment: the sun less the aux load, no traction
-    reach = np.maximum(solar - car.aux_power_w, 0.0) * tau if not losses else np.zeros(n)
+    # most the battery could gain inside a segment: the sun (cells at their coolest) less
+    # the aux load, no traction
+    reach = np.maximum((1.5 if losses else 1.0) * solar - car.aux_power_w, 0.0) * tau
     for k in range(n):
         spill = spilled_inside(k, energy[k]) if energy[k] + reach[k] > ceiling else 0.0
         energy[k + 1] = min(energy[k] + change[k] - spill, max(ceiling, energy[k]))

@@ -470,18 +470,20 @@ def test_mesh_convergence(transcription):
 # --------------------------------------------------------------------------------------
 # 6. Infeasible: a battery far too small
 # --------------------------------------------------------------------------------------
-def test_a_one_watt_hour_battery_launched_in_strong_sun_then_cruises_on_the_sun():
+@pytest.mark.parametrize("pack", [{}, {"open_circuit_voltage_v": 100.0, "internal_resistance_ohm": 0.05}], ids=["lossless", "resistive"])
+def test_a_one_watt_hour_battery_launched_in_strong_sun_then_cruises_on_the_sun(pack):
     """Catches a launch from rest with a full battery crediting the sun the battery spills
     before the drive draws more than the sun gives (the battery row's trapezoid nets that
     charge against the draw after it, however fine the mesh: this race failed its check
-    through 14 meshes, 0.76 % of its 1.5 Wh throughput off), and a cruise that is not
-    the sun's own: with 1 Wh the car must cruise where its traction takes the sun's power
-    less the aux load (brentq on the level road's load; the plan's few joules of storage
-    move it by 2.5e-4), and the launch must empty the battery: beyond it the pack is
-    never more than 1 % full."""
+    through 14 meshes, 0.76 % of its 1.5 Wh throughput off; with a resistive pack, the
+    chemical power's, 1.38 %), and a cruise that is not the sun's own: with 1 Wh the car
+    must cruise where its traction takes the sun's power less the aux load (brentq on the
+    level road's load: at no current the pack loses nothing; the plan's few joules of
+    storage move it by 2.5e-4), and the launch must empty the battery: beyond it the pack
+    is never more than 1 % full."""
     length = 20_000.0
     route = flat_route(length)
-    scenario = make_scenario(battery={"capacity_wh": 1.0}, solar={"power_w": 600.0})
+    scenario = make_scenario(battery={"capacity_wh": 1.0, **pack}, solar={"power_w": 600.0})
     plan = solve(scenario, route, SolveOptions(quiet=True))
     checked = assert_consistent(plan, scenario, route)
     solar_speed = energy_balance_speed(scenario, length, 0.0)

@@ -148,12 +148,16 @@ def build_plan(model: VehicleModel, stretch: Stretch, values: dict, max_energy_j
             )
         steps = np.maximum(offered, np.diff(values["energy"]))
         launch_top = math.inf
-        if speed[0] <= 0.0 and not model.has_losses:
+        if speed[0] <= 0.0:
             # a launch from rest spills what a full battery is offered until the drive
             # draws more than the sun gives (the NLP's row): not credited when a link's
             # charge is given back
-            launched = model.traction_energy_rate(per_interval["drive"][0], per_interval["regen"][0]) * speed[1] + bus[1]
-            launch_top = max(launch_ceiling_j(max_energy_j, dt[0], bus[0], launched), float(values["energy"][1]))
+            if model.has_losses:
+                at_rest, launched = ends[0][0], ends[1][0]
+            else:
+                at_rest = bus[0]
+                launched = model.traction_energy_rate(per_interval["drive"][0], per_interval["regen"][0]) * speed[1] + bus[1]
+            launch_top = max(launch_ceiling_j(max_energy_j, dt[0], at_rest, launched), float(values["energy"][1]))
         for k, step in enumerate(steps):
             energy[k + 1] = min(energy[k] + step, max(max_energy_j, energy[k]), launch_top if k == 0 else math.inf)
         spill = np.maximum(energy[:-1] + offered - energy[1:], 0.0)

@@ -230,8 +230,10 @@ class Transcription:
 LAUNCH_POWER_SMOOTHING_W = 1.0
 
 
-def _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun, drive, regen, index):
-    """The ceiling inside the first interval of a phase that starts at rest (trapezoidal).
+def _launch_ceiling_row(program, scales, numbers, bounds, energy, clock, at_rest, launched, index):
+    """The ceiling inside the first interval of a phase that starts at rest (trapezoidal),
+    from the battery power at rest and at the interval's end [W] (chemical with the car's
+    losses).
 
     At rest the battery takes the sun less the aux load (``P_a < 0``); launching, the
     traction power rises past it.  A full battery spills what it is offered until the
@@ -242,10 +244,8 @@ def _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun,
     its ceiling (``x+``, ``x-``: the positive parts of ``x`` and ``-x``), exact where the
     battery is full at the crossing and implied by the battery row elsewhere.
     """
-    bus = numbers.model.aux_power_w - numbers.sun_scale * _row(sun)
-    launched = numbers.model.traction_energy_rate(drive[0], regen[0]) * v[1] + bus[0, 1]
     ceiling = numbers.capacity_ratio * bounds.energy_ceiling
-    row = energy[1] - launch_ceiling_j(ceiling, clock[1] - clock[0], bus[0, 0], launched)
+    row = energy[1] - launch_ceiling_j(ceiling, clock[1] - clock[0], at_rest, launched)
     program.constrain(row, scales.energy_j, -np.inf, 0.0, name=f"launch_{index}")
 
 
@@ -324,8 +324,15 @@ class Trapezoidal(Transcription):
             bus = numbers.model.aux_power_w - numbers.sun_scale * sun
             steps = take(energy[1:] - energy[:-1]) + take(ds) * take(numbers.model.traction_energy_rate(drive, regen))
             spilled = -ca.sum2(steps + take(clock[1:] - clock[:-1]) * 0.5 * take(bus[:, 1:] + bus[:, :-1]))
-        if zone and zone[0] == 0 and bounds.speed_high[0] == 0.0 and not model.has_losses:
-            _launch_ceiling_row(program, scales, numbers, bounds, v, energy, clock, sun, drive, regen, index)
+        if zone and zone[0] == 0 and bounds.speed_high[0] == 0.0:
+            if model.has_losses:
+                # the chemical powers at the launch interval's ends, as its battery row has them
+                at_rest, launched = (numbers.model.chemical_power(outputs[2][0, side], energy[side], guarded=True) for side in (0, 1))
+            else:
+                bus = numbers.model.aux_power_w - numbers.sun_scale * _row(sun)
+                at_rest = bus[0, 0]
+                launched = numbers.model.traction_energy_rate(drive[0], regen[0]) * v[1] + bus[0, 1]
+            _launch_ceiling_row(program, scales, numbers, bounds, energy, clock, at_rest, launched, index)
         if np.isfinite(car.max_drive_power_w):
             program.constrain(ca.vec(power), car.max_drive_power_w, -np.inf, car.max_drive_power_w, name=f"power_{index}")
         if model.has_losses:
