@@ -530,8 +530,8 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
     # Rolling resistance's normal force W cos(alpha) takes the route's continuous grade
     # (route.grade_at): its cos(alpha) differs from the exact one by about g dg, some
     # 1e-5 of R.
-    def elevation_rise(x):
-        return route.elevation_at(start + x) - route.elevation_at(start)
+    def elevation_rise(x, origin=start):
+        return route.elevation_at(origin + x) - route.elevation_at(origin)
 
     def loads(position, speed):
         drag, rolling, _ = physics.road_load(
@@ -546,9 +546,13 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
         )
         return drag, rolling
 
-    def speed_of(x, mechanical):
-        kinetic = mechanical - weight * elevation_rise(x)
+    def speed_of(x, mechanical, origin=start):
+        kinetic = mechanical - weight * elevation_rise(x, origin)
         return np.sqrt(np.maximum(2.0 * kinetic / mass_e, 0.0))
+
+    def terminal_of(speed, drive_n, regen_n):
+        """The battery's terminal power with the car's losses [W], bus included."""
+        return traction_power(scenario, speed, drive_n, regen_n) + car.aux_power_w - sun_power(scenario, solar, speed)
 
     losses = has_losses(scenario)
     if losses:
@@ -564,7 +568,7 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
         drag, rolling = loads(start + x, speed)
         if losses:
             # the battery's chemical power, bus included: each segment from the plan's energy
-            terminal = traction_power(scenario, speed, drive, regen) + car.aux_power_w - sun_power(scenario, solar, speed)
+            terminal = terminal_of(speed, drive, regen)
             soc = (plan_energy[:-1] + y[2 * n : 3 * n]) / battery.capacity_j
             chemical = chemical_power(scenario, terminal, soc)
             return np.concatenate([speed, (net_wheel - drag - rolling) * speed, -chemical, chemical - terminal])
@@ -666,10 +670,9 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
         launch from rest in strong sun charges, then draws; node to node the two cancel)."""
         times = np.linspace(0.0, tau[k] - delta[k], SPILL_SAMPLES)
         state = run.sol(times)
-        rise = route.elevation_at(start[k] + state[k]) - route.elevation_at(start[k])
-        speed = np.sqrt(np.maximum(2.0 * (state[n + k] - weight * rise) / mass_e, 0.0))
+        speed = speed_of(state[k], state[n + k], origin=start[k])
         if losses:
-            terminal = traction_power(scenario, speed, drive[k], regen[k]) + car.aux_power_w - sun_power(scenario, solar, speed)
+            terminal = terminal_of(speed, drive[k], regen[k])
             rate = lambda j, energy_j: chemical_power(scenario, terminal[j], energy_j / battery.capacity_j)
         else:
             power = physics.battery_power(
@@ -685,9 +688,10 @@ def drive_forward(plan, scenario, route, rtol: float = ODE_RTOL, initial_energy_
             held = min(held + held_step, max(ceiling, held))
         return max(free - held, 0.0)
 
-    # most the battery could gain inside a segment: the sun (cells at their coolest) less
-    # the aux load, no traction
-    reach = np.maximum((1.5 if losses else 1.0) * solar - car.aux_power_w, 0.0) * tau
+    # most the battery could gain inside a segment: the sun less the aux load, no traction
+    # (with losses, the array at rest or at the top speed, where its cells are coolest)
+    most_sun = max(float(sun_power(scenario, solar, 0.0)), float(sun_power(scenario, solar, float(np.max(v))))) if losses else solar
+    reach = np.maximum(most_sun - car.aux_power_w, 0.0) * tau
     for k in range(n):
         spill = spilled_inside(k, energy[k]) if energy[k] + reach[k] > ceiling else 0.0
         energy[k + 1] = min(energy[k] + change[k] - spill, max(ceiling, energy[k]))

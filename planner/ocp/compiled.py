@@ -13,8 +13,9 @@ The compiler is called through a small shell script that keeps every shared libr
 builds in a cache folder, named by the CRC and the size of the generated source and checked
 against a stored copy of that source byte for byte.  The generated source is the function's
 structure (the car's, battery's and sun's numbers are inputs): the same model is compiled
-once, and every later build of it, in this process or another, loads the library.  Cache entries are written to a temporary name and renamed, so that processes
-planning at the same time share the folder safely.
+once, and every later build of it, in this process or another, loads the library.  Cache
+entries are written to a temporary name and renamed, so that processes planning at the
+same time share the folder safely.
 
 Environment variables:
 

@@ -315,13 +315,13 @@ class Trapezoidal(Transcription):
         program.constrain(ca.vec(defects[2, :]), 1.0, np.where(near_full, -np.inf, 0.0), 0.0, name=f"battery_{index}")
         zone = [int(i) for i in np.flatnonzero(near_full)]
         spilled = ca.DM.zeros(1, 1)
+        bus = numbers.model.aux_power_w - numbers.sun_scale * sun
         if zone and model.has_losses:
             # the row's own drawn energy, dt (P_chem,a + P_chem,b) / 2
             take = lambda x: _row(x)[:, zone]
             spilled = -ca.sum2(take(energy[1:] - energy[:-1]) + take(outputs[3]))
         elif zone:
             take = lambda x: _row(x)[:, zone]
-            bus = numbers.model.aux_power_w - numbers.sun_scale * sun
             steps = take(energy[1:] - energy[:-1]) + take(ds) * take(numbers.model.traction_energy_rate(drive, regen))
             spilled = -ca.sum2(steps + take(clock[1:] - clock[:-1]) * 0.5 * take(bus[:, 1:] + bus[:, :-1]))
         if zone and zone[0] == 0 and bounds.speed_high[0] == 0.0:
@@ -329,7 +329,6 @@ class Trapezoidal(Transcription):
                 # the chemical powers at the launch interval's ends, as its battery row has them
                 at_rest, launched = (numbers.model.chemical_power(outputs[2][0, side], energy[side], guarded=True) for side in (0, 1))
             else:
-                bus = numbers.model.aux_power_w - numbers.sun_scale * _row(sun)
                 at_rest = bus[0, 0]
                 launched = numbers.model.traction_energy_rate(drive[0], regen[0]) * v[1] + bus[0, 1]
             _launch_ceiling_row(program, scales, numbers, bounds, energy, clock, at_rest, launched, index)
